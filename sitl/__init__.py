@@ -1,0 +1,1 @@
+"""The simulated world (sensor field, channel, vehicles) and, later, the simulated autopilot."""
