@@ -41,7 +41,9 @@ def _describe(err: dict[str, Any]) -> str:
     return f"{where}: {msg}{shown}"
 
 
-def scenario_from_dict(data: Any, source: str = "<scenario>", source_dir: Path | None = None) -> Scenario:
+def scenario_from_dict(
+    data: Any, source: str = "<scenario>", source_dir: Path | None = None
+) -> Scenario:
     """Validate a mapping as a scenario; raise ScenarioError naming each bad field."""
     if not isinstance(data, dict):
         raise ScenarioError(

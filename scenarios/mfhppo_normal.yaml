@@ -16,7 +16,7 @@ channel:
 fleet:
   count: 20
   altitude_m: 120
-  start: grid
+  start: random
 policy:
   default: max_aoi
 run:

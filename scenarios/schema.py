@@ -212,6 +212,8 @@ class StartLayout(StrEnum):
     """Spread on a regular grid over the area."""
     LIST = "list"
     """Given in start_positions_m."""
+    RANDOM = "random"
+    """Uniformly random over the area, drawn anew for every episode."""
 
 
 class Fleet(_Model):
@@ -291,7 +293,10 @@ class Scenario(_Model):
 
     @model_validator(mode="after")
     def _cross_checks(self) -> Scenario:
-        if self.problem is Problem.PACKET_LOSS and self.fleet.trajectory.kind is TrajectoryKind.NONE:
+        if (
+            self.problem is Problem.PACKET_LOSS
+            and self.fleet.trajectory.kind is TrajectoryKind.NONE
+        ):
             raise ValueError(
                 "problem 'packet_loss' flies preconfigured trajectories: "
                 "set fleet.trajectory.kind to lawnmower, circle or file"

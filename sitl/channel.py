@@ -6,6 +6,7 @@ a scenario's constants. Gains are linear power gains (|h|^2), powers in watts.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,8 +57,13 @@ def snr_threshold(modulation: ArrayLike, k1: float, k2: float, ber: float) -> Fl
 
 
 def required_power_w(
-    gain_est: ArrayLike, modulation: ArrayLike, noise_w: float, margin_lin: float, k1: float,
-    k2: float, ber: float,
+    gain_est: ArrayLike,
+    modulation: ArrayLike,
+    noise_w: float,
+    margin_lin: float,
+    k1: float,
+    k2: float,
+    ber: float,
 ) -> FloatArray:
     """Thesis eq. 1 with noise and fade margin: M N0 ln(k1/eps)(2^phi-1) / (k2 |h_est|^2)."""
     g = np.asarray(gain_est, dtype=np.float64)
@@ -110,12 +116,30 @@ class ChannelModel:
 
     def mean_gain(self, horizontal_m: ArrayLike, height_m: ArrayLike) -> FloatArray:
         """g = 10^(-PL/10) for the given horizontal distance and height."""
-        c = self.cfg
         r = np.asarray(horizontal_m, dtype=np.float64)
+        return self.mean_gain_sq(r * r, height_m)
+
+    def mean_gain_sq(self, horizontal_sq_m2: ArrayLike, height_m: ArrayLike) -> FloatArray:
+        """mean_gain from the squared horizontal distance, fused for the world's hot path:
+        g = (c / 4 pi f)^2 / d^2 * 10^(-(eta_NLoS + P_LoS (eta_LoS - eta_NLoS)) / 10)."""
+        c = self.cfg
+        r2 = np.asarray(horizontal_sq_m2, dtype=np.float64)
         h = np.asarray(height_m, dtype=np.float64)
-        d = np.sqrt(r * r + h * h)
-        p = los_probability(elevation_deg(r, h), c.los_a, c.los_b)
-        return 10.0 ** (-path_loss_db(d, p, c.carrier_hz, c.eta_los_db, c.eta_nlos_db) / 10.0)
+        theta = np.arctan2(h, np.sqrt(r2))
+        theta *= -c.los_b * 180.0 / np.pi
+        theta += c.los_b * c.los_a
+        p_los = np.exp(theta, out=theta)
+        p_los *= c.los_a
+        p_los += 1.0
+        np.reciprocal(p_los, out=p_los)
+        k = (SPEED_OF_LIGHT_M_S / (4.0 * np.pi * c.carrier_hz)) ** 2 * 10.0 ** (
+            -c.eta_nlos_db / 10.0
+        )
+        p_los *= -np.log(10.0) / 10.0 * (c.eta_los_db - c.eta_nlos_db)
+        g = np.exp(p_los, out=p_los)
+        g *= k
+        g /= r2 + h * h
+        return g
 
     def snr_threshold(self, modulation: ArrayLike) -> FloatArray:
         c = self.cfg
@@ -124,7 +148,9 @@ class ChannelModel:
     def transmit_power_w(self, gain_est: ArrayLike, modulation: ArrayLike) -> FloatArray:
         """Power the sensor uses: the requirement from the estimate, capped at P_max."""
         c = self.cfg
-        req = required_power_w(gain_est, modulation, self.noise_w, self.margin_lin, c.k1, c.k2, c.ber)
+        req = required_power_w(
+            gain_est, modulation, self.noise_w, self.margin_lin, c.k1, c.k2, c.ber
+        )
         return np.minimum(req, c.p_max_w)
 
     def rho(self, speed_m_s: ArrayLike) -> FloatArray:
@@ -151,9 +177,11 @@ class ChannelModel:
         s2 = np.maximum(1.0 - r * r, 1e-12)
         scale = g * s2 / 2.0
         nc = 2.0 * r * r * g_est / (g * s2)
-        p = ncx2.sf(need / scale, 2.0, nc)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # boost's series near p = 0 or 1
+            p = ncx2.sf(need / scale, 2.0, nc)
         exact = np.where(g_est >= need, 1.0, 0.0)  # rho == 1: the channel does not age
-        return np.where(s2 <= 1e-10, exact, p)
+        return np.clip(np.where((s2 <= 1e-10) | ~np.isfinite(p), exact, p), 0.0, 1.0)
 
     def energy_units(self, power_w: ArrayLike, energy_unit_j: float) -> NDArray[np.int64]:
         """Battery units one transmission costs: ceil(P t_tx / unit), at least 1."""

@@ -22,7 +22,8 @@ def _normal(rng: np.random.Generator, n: int, size: NDArray[np.float64]) -> NDAr
 
 
 def _square(rng: np.random.Generator, n: int, size: NDArray[np.float64]) -> NDArray[np.float64]:
-    """A regular grid (cols x rows >= n, as square as the area allows), jittered by 5 % of the pitch."""
+    """A regular grid (rows x cols >= n, as square as the area allows), jittered by 5 % of
+    the pitch."""
     aspect = size[1] / size[0]
     rows = max(1, round(np.sqrt(n / aspect)))
     cols = int(np.ceil(n / rows))
@@ -58,7 +59,9 @@ def read_points_csv(path: Path, columns: int, what: str) -> NDArray[np.float64]:
         except ValueError:
             if lineno == 1:
                 continue  # header
-            raise ScenarioError(f"{path}: row {lineno}: expected {columns} numbers, got {row}") from None
+            raise ScenarioError(
+                f"{path}: row {lineno}: expected {columns} numbers, got {row}"
+            ) from None
         if len(vals) != columns:
             raise ScenarioError(f"{path}: row {lineno}: expected {columns} numbers, got {row}")
         out.append(vals)
@@ -92,6 +95,7 @@ def sensor_positions(scenario: Scenario) -> NDArray[np.float64]:
         if bad.size:
             k = int(bad[0])
             raise ScenarioError(
-                f"{path}: sensor {k} at {tuple(pts[k])} lies outside the area [0, {size[0]}] x [0, {size[1]}] m"
+                f"{path}: sensor {k} at {tuple(pts[k])} lies outside the area "
+                f"[0, {size[0]}] x [0, {size[1]}] m"
             )
     return pts

@@ -79,7 +79,9 @@ class Observation:
 
     def select(self, index: tuple[int, ...] | int) -> Observation:
         """The observation of one element of the leading batch dimensions."""
-        return Observation(**{f.name: np.asarray(getattr(self, f.name)[index]) for f in fields(self)})
+        return Observation(
+            **{f.name: np.asarray(getattr(self, f.name)[index]) for f in fields(self)}
+        )
 
 
 @dataclass(frozen=True)

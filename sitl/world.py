@@ -76,7 +76,8 @@ class FrameResult:
 
 
 def initial_positions(scenario: Scenario, wps: F | None) -> F:
-    """(I, 2) start positions (north_m, east_m) of the fleet."""
+    """(I, 2) start positions (north_m, east_m) of the fleet (for start: random, the area
+    centre: the world draws the real ones per episode)."""
     fl = scenario.fleet
     n, e = scenario.area.size_m
     count = fl.count
@@ -86,6 +87,8 @@ def initial_positions(scenario: Scenario, wps: F | None) -> F:
     if fl.start is StartLayout.LIST:
         assert fl.start_positions_m is not None
         return np.asarray(fl.start_positions_m, dtype=np.float64)
+    if fl.start is StartLayout.RANDOM:
+        return np.tile([n / 2.0, e / 2.0], (count, 1))
     if fl.start is StartLayout.HOME:
         spacing = min(5.0, e / max(count, 1))
         return np.stack([np.full(count, 1.0), 1.0 + spacing * np.arange(count)], axis=1)
@@ -145,13 +148,21 @@ class World:
         self.rep_tvr = np.full((B, I, J, I), -np.inf)
 
         self.pos = np.zeros((B, I, 3))
-        self.pos[..., :2] = self._start_ne[None]
+        if sc.fleet.start is StartLayout.RANDOM:
+            size = np.asarray(sc.area.size_m)
+            self.pos[..., :2] = np.stack([g.random((I, 2)) * size for g in self._motion_rng])
+        else:
+            self.pos[..., :2] = self._start_ne[None]
         self.pos[..., 2] = -sc.fleet.altitude_m
         self.vel = np.zeros((B, I, 3))
         self.wp_index = np.zeros((B, I), dtype=np.int64)
         if self.waypoints is not None and sc.fleet.start is StartLayout.TRAJECTORY:
             self.wp_index[:] = 1 % self.waypoints.shape[1]
         self.uav_energy_j = np.zeros((B, I))
+        self.fade = np.ones((B, I, J))  # block fading X of the current frame (filled in place)
+        self._w = np.zeros((B, I, 2))
+        self._u = np.zeros((B, 2 * J))
+        self._wind = np.zeros((B, self.substeps, I, 3))
         self.last_velocity_cmd = np.zeros((B, I, 2))
         self.last_sensor = np.full((B, I), NO_SENSOR, dtype=np.int64)
         self._begin_frame()
@@ -170,18 +181,21 @@ class World:
 
     def _begin_frame(self) -> None:
         """Geometry, mean gains and this frame's block fading."""
-        d_ne = self.pos[:, :, None, :2] - self.sensors_ne[None, None]
-        self.dist_h = np.sqrt(d_ne[..., 0] ** 2 + d_ne[..., 1] ** 2)
-        height = -self.pos[..., 2]
-        self.gain = self.channel.mean_gain(self.dist_h, height[..., None])
-        I, J = self.n_uav, self.n_sensor
+        dn = self.pos[:, :, 0, None] - self.sensors_ne[:, 0]
+        de = self.pos[:, :, 1, None] - self.sensors_ne[:, 1]
+        dn *= dn
+        de *= de
+        dn += de
+        self.dist_sq = dn
+        self.gain = self.channel.mean_gain_sq(dn, -self.pos[..., 2, None])
         if self.channel.rayleigh:
-            self.fade = np.stack([g.standard_exponential((I, J)) for g in self._channel_rng])
-        else:
-            self.fade = np.ones((self.batch, I, J))
+            for b, g in enumerate(self._channel_rng):
+                g.standard_exponential(out=self.fade[b])
         radius = self.scenario.channel.coverage_radius_m
         self.in_range = (
-            self.dist_h <= radius if radius is not None else np.ones_like(self.dist_h, dtype=bool)
+            self.dist_sq <= radius * radius
+            if radius is not None
+            else np.ones(self.dist_sq.shape, dtype=bool)
         )
 
     # -------------------------------------------------------------- observation
@@ -192,7 +206,9 @@ class World:
             gain_db = 10.0 * np.log10(self.gain * self.fade)
             mean_db = 10.0 * np.log10(self.gain)
         others = max(I - 1, 1)
-        mf_vel = (self.last_velocity_cmd.sum(axis=1, keepdims=True) - self.last_velocity_cmd) / others
+        mf_vel = (
+            self.last_velocity_cmd.sum(axis=1, keepdims=True) - self.last_velocity_cmd
+        ) / others
         picks = np.zeros((B, J))
         chosen = self.last_sensor >= 0
         np.add.at(picks, (np.nonzero(chosen)[0], self.last_sensor[chosen]), 1.0)
@@ -200,6 +216,9 @@ class World:
         bi, ii = np.nonzero(chosen)
         own[bi, ii, self.last_sensor[chosen]] = 1.0
         share = (picks[:, None, :] - own) / others
+        if self.problem is not Problem.AOI:  # the mean field is an input of the AoI problem only
+            mf_vel = np.zeros_like(mf_vel)
+            share = np.zeros_like(share)
         if self.waypoints is not None:
             wp = self.waypoints[np.arange(I)[None, :], self.wp_index]
             wp_index = self.wp_index.copy()
@@ -234,14 +253,18 @@ class World:
             raise ValueError(f"action.sensor has shape {sensor.shape}, expected (B, I) = {(B, I)}")
         if np.any((sensor < NO_SENSOR) | (sensor >= J)):
             bad = sensor[(sensor < NO_SENSOR) | (sensor >= J)][0]
-            raise ValueError(f"action.sensor {bad} is not a sensor index in [0, {J}) or {NO_SENSOR}")
+            raise ValueError(
+                f"action.sensor {bad} is not a sensor index in [0, {J}) or {NO_SENSOR}"
+            )
         if self.problem is Problem.AOI:
             phi = np.full((B, I), self.scenario.aoi_modulation, dtype=np.int64)
         else:
             phi = np.asarray(action.modulation, dtype=np.int64)
             top = self.scenario.channel.max_modulation
             if phi.shape != (B, I) or np.any((phi < 1) | (phi > top)):
-                raise ValueError(f"action.modulation must be (B, I) integers in [1, {top}], got {phi}")
+                raise ValueError(
+                    f"action.modulation must be (B, I) integers in [1, {top}], got {phi}"
+                )
         return sensor, phi
 
     def step(self, action: Action) -> FrameResult:
@@ -288,7 +311,9 @@ class World:
         sending = served & (bat >= units)
 
         if self.channel.rayleigh:
-            w = np.stack([gen.standard_normal((I, 2)) for gen in self._channel_rng])
+            w = self._w
+            for b, gen in enumerate(self._channel_rng):
+                gen.standard_normal(out=w[b])
             speed = np.sqrt(np.sum(self.vel**2, axis=-1))
             g_tx = self._aged(g, x, speed, w)
         else:
@@ -333,7 +358,9 @@ class World:
     def _sensors_evolve(self) -> tuple[I64, I64]:
         J = self.n_sensor
         s = self.scenario.sensors
-        u = np.stack([g.random(2 * J) for g in self._sensor_rng])
+        u = self._u
+        for b, g in enumerate(self._sensor_rng):
+            g.random(out=u[b])
         arrive = u[:, :J] < s.lambda_pkt
         full = self.queue >= s.queue_len
         dropped = arrive & full
@@ -349,14 +376,14 @@ class World:
         B, I = self.batch, self.n_uav
         h = self.dt / self.substeps
         sigma = sc.fleet.wind_sigma_m_sqrt_s
-        noise = (
-            np.stack([g.standard_normal((self.substeps, I, 3)) for g in self._motion_rng])
-            if sigma > 0
-            else None
-        )
+        noise = None
+        if sigma > 0:
+            noise = self._wind
+            for b, g in enumerate(self._motion_rng):
+                g.standard_normal(out=noise[b])
         z_sp = -sc.fleet.altitude_m
         size = np.asarray(sc.area.size_m)
-        energy = np.zeros((B, I))
+        hspeed = np.empty((self.substeps, B, I))
         if self.problem is Problem.PACKET_LOSS:
             speed = np.clip(np.asarray(action.speed_m_s, float), lim.v_min_m_s, lim.v_max_m_s)
             cmd_ne = np.zeros((B, I, 2))
@@ -389,7 +416,8 @@ class World:
             self.pos, self.vel = integrate(
                 self.pos, self.vel, v_cmd, h, lim, sigma, None if noise is None else noise[:, k]
             )
-            energy += propulsion_power_w(np.hypot(self.vel[..., 0], self.vel[..., 1]), sc.fleet.propulsion) * h
+            hspeed[k] = np.hypot(self.vel[..., 0], self.vel[..., 1])
+        energy = propulsion_power_w(hspeed, sc.fleet.propulsion).sum(axis=0) * h
         self.last_velocity_cmd = v_cmd[..., :2].copy()
         self.uav_energy_j += energy
         return energy.sum(axis=1)

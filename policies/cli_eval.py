@@ -1,0 +1,54 @@
+"""`uasnet eval`: N episodes in-process -> DIR/metrics.json, scenario.yaml and plots."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from policies.evaluate import run_episodes, summarise
+from policies.plots import plot_costs, plot_trajectories
+from scenarios.files import versions, write_json, write_text
+from scenarios.loader import dump_resolved, load_scenario
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    from scenarios.cli import UserError
+
+    scenario = load_scenario(args.scenario)
+    policy = args.policy or scenario.policy.default
+    episodes = args.episodes if args.episodes is not None else scenario.run.episodes
+    seed = args.seed if args.seed is not None else scenario.run.seed
+    if episodes < 1:
+        raise UserError(f"--episodes must be at least 1, got {episodes}")
+    out = Path(args.out if args.out is not None else scenario.run.output_dir)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+
+    log = run_episodes(scenario, policy, episodes, seed, progress=not args.quiet)
+    metrics = {
+        "scenario": scenario.name,
+        "problem": scenario.problem.value,
+        "policy": policy,
+        "seed": seed,
+        **summarise(log),
+        "resolved_scenario": scenario.model_dump(mode="json"),
+        "versions": versions(),
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "metrics.json", metrics)
+    write_text(out / "scenario.yaml", dump_resolved(scenario))
+    plot_trajectories(log, scenario, out / "trajectories.png")
+    plot_costs(log, scenario, out / "cost.png", policy)
+    if not args.quiet:
+        pl, aoi = metrics["packet_loss"], metrics["aoi"]
+        sys.stdout.write(
+            f"{scenario.name} / {policy}: {episodes} episode(s) of {metrics['frames_per_episode']} "
+            f"frames\n"
+            f"  packet loss per episode: {pl['total']:.1f} "
+            f"(fading {pl['fading']:.1f}, overflow {pl['overflow']:.1f}); "
+            f"overflow rate {metrics['overflow_rate']:.3f}\n"
+            f"  AoI: mean {aoi['mean_s']:.2f} s, peak {aoi['peak_s']:.2f} s\n"
+            f"  wrote {out}/metrics.json, scenario.yaml, trajectories.png, cost.png\n"
+        )
+    return 0

@@ -1,0 +1,1 @@
+"""Non-learning policies: the thesis' baselines and strong greedy heuristics."""
