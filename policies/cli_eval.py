@@ -8,13 +8,12 @@ from pathlib import Path
 
 from policies.evaluate import run_episodes, summarise
 from policies.plots import plot_costs, plot_trajectories
+from scenarios.errors import UserError
 from scenarios.files import versions, write_json, write_text
 from scenarios.loader import dump_resolved, load_scenario
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from scenarios.cli import UserError
-
     scenario = load_scenario(args.scenario)
     policy = args.policy or scenario.policy.default
     episodes = args.episodes if args.episodes is not None else scenario.run.episodes

@@ -87,7 +87,7 @@ def run_episodes(
             chunk = seeds[start : start + MAX_BATCH]
             sl = slice(start, start + len(chunk))
             world.reset(chunk)
-            policy.reset(chunk[0])
+            policy.reset(chunk)
             initial[sl] = world.queue.sum(axis=1)
             positions[sl, 0] = world.pos
             for k in range(frames):

@@ -12,11 +12,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from scenarios.errors import UserError
 from scenarios.loader import ScenarioError, dump_resolved, load_scenario
-
-
-class UserError(Exception):
-    """Something the user can fix; reported as one line, exit status 2."""
 
 
 def _scenario_check(args: argparse.Namespace) -> int:

@@ -5,9 +5,12 @@ Each works from the Observation only and broadcasts over its leading batch dims.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
+from policies.heuristics.batch_rng import BatchRng
 from scenarios.schema import Problem, Scenario
 from sitl.channel import ChannelModel
 from sitl.interface import Action, Observation
@@ -33,8 +36,8 @@ class RandomScheduleTrajectory:
         self.modulation = scenario.aoi_modulation
         self.reset(0)
 
-    def reset(self, seed: int) -> None:
-        self.rng = np.random.default_rng(seed)
+    def reset(self, seed: int | Sequence[int]) -> None:
+        self.rng = BatchRng(seed)
         self._goal: F | None = None
         self._speed: F | None = None
 
@@ -42,7 +45,7 @@ class RandomScheduleTrajectory:
         shape = obs.batch_shape
         pos = obs.position_ned_m[..., :2]
         new_goal = self.rng.random((*shape, 2)) * self.size
-        new_speed = self.rng.uniform(self.v_lo, self.v_hi, size=shape)
+        new_speed = self.rng.uniform(self.v_lo, self.v_hi, shape)
         if self._goal is None or self._goal.shape[:-1] != shape or self._speed is None:
             goal, speed = new_goal, new_speed
         else:
@@ -52,7 +55,7 @@ class RandomScheduleTrajectory:
         self._goal, self._speed = goal, speed
         d = goal - pos
         v = d * (speed / np.maximum(np.linalg.norm(d, axis=-1), 1e-9))[..., None]
-        sensor = self.rng.integers(0, obs.n_sensors, size=shape)
+        sensor = self.rng.integers(0, obs.n_sensors, shape)
         return Action.aoi(sensor, v, self.modulation)
 
 
@@ -75,7 +78,7 @@ class MaxAoIHover:
         self.channel = ChannelModel(scenario.channel)
         self.modulation = scenario.aoi_modulation
 
-    def reset(self, seed: int) -> None:
+    def reset(self, seed: int | Sequence[int]) -> None:
         pass
 
     def act(self, obs: Observation) -> Action:
@@ -105,7 +108,7 @@ class MaxAoIPursuit:
         ok = grid[self.channel.rho(grid) >= min_rho]
         self.cruise = float(np.clip(ok.max() if ok.size else self.v_lo, self.v_lo, self.v_hi))
 
-    def reset(self, seed: int) -> None:
+    def reset(self, seed: int | Sequence[int]) -> None:
         pass
 
     def act(self, obs: Observation) -> Action:

@@ -5,9 +5,12 @@ Each works from the Observation only and broadcasts over its leading batch dims.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
+from policies.heuristics.batch_rng import BatchRng
 from scenarios.schema import InitialFill, Problem, Scenario
 from sitl.channel import ChannelModel, required_power_w
 from sitl.interface import NO_SENSOR, Action, Observation
@@ -15,7 +18,7 @@ from sitl.interface import NO_SENSOR, Action, Observation
 F = NDArray[np.float64]
 
 
-def random_in_range(rng: np.random.Generator, in_range: NDArray[np.bool_]) -> NDArray[np.int64]:
+def random_in_range(rng: BatchRng, in_range: NDArray[np.bool_]) -> NDArray[np.int64]:
     """A uniformly random in-range sensor per UAV, NO_SENSOR where none is in range."""
     u = np.where(in_range, rng.random(in_range.shape), -1.0)
     pick = np.argmax(u, axis=-1)
@@ -44,21 +47,21 @@ class RandomSA:
         self.top = scenario.channel.max_modulation
         self.reset(0)
 
-    def reset(self, seed: int) -> None:
-        self.rng = np.random.default_rng(seed)
+    def reset(self, seed: int | Sequence[int]) -> None:
+        self.rng = BatchRng(seed)
         self._wp: NDArray[np.int64] | None = None
         self._speed: F | None = None
 
     def act(self, obs: Observation) -> Action:
         shape = obs.batch_shape
-        new_speed = self.rng.choice(self.levels, size=shape)
+        new_speed = self.levels[self.rng.integers(0, len(self.levels), shape)]
         if self._wp is None or self._wp.shape != shape or self._speed is None:
             speed = new_speed
         else:
             speed = np.where(obs.waypoint_index != self._wp, new_speed, self._speed)
         self._wp, self._speed = obs.waypoint_index.copy(), speed
         sensor = random_in_range(self.rng, obs.in_range)
-        modulation = self.rng.integers(1, self.top + 1, size=shape)
+        modulation = self.rng.integers(1, self.top + 1, shape)
         return Action.packet_loss(sensor, modulation, speed)
 
 
@@ -75,7 +78,7 @@ class ChannelSA:
         self.channel = ChannelModel(scenario.channel)
         self.top = scenario.channel.max_modulation
 
-    def reset(self, seed: int) -> None:
+    def reset(self, seed: int | Sequence[int]) -> None:
         pass
 
     def act(self, obs: Observation) -> Action:
@@ -117,7 +120,7 @@ class LargestQueueChannelAware:
         radius = scenario.channel.coverage_radius_m
         self.radius = radius if radius is not None else 0.5 * max(scenario.area.size_m)
 
-    def reset(self, seed: int) -> None:
+    def reset(self, seed: int | Sequence[int]) -> None:
         pass
 
     def estimates(self, obs: Observation) -> tuple[F, F]:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Protocol
 
 from scenarios.schema import Problem, Scenario
@@ -19,8 +19,10 @@ class Policy(Protocol):
     name: str
     problem: Problem
 
-    def reset(self, seed: int) -> None:
-        """Start of an episode: clear memory, reseed any randomness."""
+    def reset(self, seed: int | Sequence[int]) -> None:
+        """Start of an episode: clear memory, reseed any randomness. With a sequence, one seed
+        per element of the first batch dimension (one per world), so that each episode's
+        decisions depend on its own seed only."""
 
     def act(self, obs: Observation) -> Action:
         """One decision per UAV in `obs`."""

@@ -1,0 +1,103 @@
+"""`uasnet eval`: metrics.json with every promised key, real PNG plots, reproducible results."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from policies.evaluate import run_episodes, summarise
+from scenarios import load_scenario
+from tests.conftest import ROOT, SCENARIO_DIR
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def test_eval_cli_writes_metrics_and_plots(tmp_path: Path, uasnet_cmd: list[str]) -> None:
+    out = tmp_path / "res"
+    run = subprocess.run(
+        [
+            *uasnet_cmd,
+            "eval",
+            "scenarios/madrl_sa_paper.yaml",
+            "--policy",
+            "chsa",
+            "--episodes",
+            "3",
+            "--seed",
+            "1",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
+    assert run.returncode == 0, run.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    for key in (
+        "generated",
+        "delivered",
+        "dropped",
+        "queued_at_end",
+        "overflow_rate",
+        "per_episode",
+        "resolved_scenario",
+        "versions",
+    ):
+        assert key in m
+    assert set(m["packet_loss"]) >= {"fading", "overflow", "total"}
+    assert set(m["aoi"]) >= {"mean_s", "peak_s"}
+    assert len(m["per_episode"]) == 3 and m["episodes"] == 3
+    assert m["packet_loss"]["total"] == m["packet_loss"]["fading"] + m["packet_loss"]["overflow"]
+    for ep in m["per_episode"]:  # conservation of packets, per episode
+        assert ep["initial_queued"] + ep["generated"] == (
+            ep["delivered"] + ep["dropped"] + ep["queued_at_end"]
+        )
+        assert ep["dropped"] == ep["packet_loss"]["overflow"]
+    assert m["overflow_rate"] == sum(e["dropped"] for e in m["per_episode"]) / sum(
+        e["generated"] for e in m["per_episode"]
+    )
+    assert m["versions"]["numpy"] == np.__version__
+    assert m["resolved_scenario"]["sensors"]["count"] == 100
+    assert yaml.safe_load((out / "scenario.yaml").read_text())["name"] == "madrl_sa_paper"
+    for png in ("trajectories.png", "cost.png"):
+        data = (out / png).read_bytes()
+        assert data[:8] == PNG_MAGIC and len(data) > 10_000
+    assert not list(out.glob(".*.tmp"))  # atomic writes leave no temporaries
+    assert "packet loss per episode" in run.stdout
+
+
+def test_results_do_not_depend_on_episode_count_or_batching() -> None:
+    sc = load_scenario(SCENARIO_DIR / "demo.yaml")
+    a = summarise(run_episodes(sc, "rsa", 3, 42, progress=False))["per_episode"]
+    b = summarise(run_episodes(sc, "rsa", 5, 42, progress=False))["per_episode"]
+    assert a[:1] == b[:1]  # same seed, same first episode (policy seeded per batch)
+    assert [e["seed"] for e in a] == [e["seed"] for e in b[:3]]
+    c = summarise(run_episodes(sc, "chsa", 3, 42, progress=False))["per_episode"]
+    d = summarise(run_episodes(sc, "chsa", 5, 42, progress=False))["per_episode"]
+    assert c == d[:3]  # a deterministic policy: identical episodes whatever the batch
+    e = summarise(run_episodes(sc, "chsa", 3, 43, progress=False))["per_episode"]
+    assert e != c
+
+
+def test_eval_rejects_bad_arguments(tmp_path: Path, uasnet_cmd: list[str]) -> None:
+    (tmp_path / "file").write_text("x")
+    for extra, needle in [
+        (["--policy", "nope"], "unknown policy"),
+        (["--episodes", "0"], "at least 1"),
+        (["--out", str(tmp_path / "file")], "not a folder"),
+    ]:
+        run = subprocess.run(
+            [*uasnet_cmd, "eval", "demo", *extra],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            cwd=ROOT,
+        )
+        assert run.returncode == 2, run.stderr
+        assert needle in run.stderr and "Traceback" not in run.stderr
