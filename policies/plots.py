@@ -55,10 +55,10 @@ def plot_costs(log: EpisodeLog, scenario: Scenario, target: Path, label: str) ->
         frames,
         pf["fading_loss"].mean(axis=0),
         pf["overflow"].mean(axis=0),
-        labels=["fading (failed packets)", "overflow (dropped)"],
+        labels=["fading (failed transmissions)", "overflow (dropped packets)"],
         alpha=0.8,
     )
-    ax.set_ylabel("packets / frame")
+    ax.set_ylabel("cost / frame")
     ax.set_title(
         f"{scenario.name} under {label}: per-frame cost, mean of {len(log.seeds)} episodes"
     )

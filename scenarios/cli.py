@@ -29,6 +29,25 @@ def _eval(args: argparse.Namespace) -> int:
     return run_eval(args)
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from policies.sweep import plot_sweep, sweep_speed_modulation
+    from scenarios.files import write_json
+
+    scenario = load_scenario(args.scenario)
+    if scenario.problem.value != "packet_loss":
+        raise UserError(f"{args.scenario}: the sweep needs a packet_loss scenario")
+    out = Path(args.out)
+    result = sweep_speed_modulation(scenario, args.episodes, args.seed)
+    write_json(out / "sweep.json", result)
+    plot_sweep(result, out / "sweep.png")
+    best = min(result["rows"], key=lambda r: r["total"])
+    sys.stdout.write(
+        f"lowest cost {best['total']:.1f} at {best['speed_m_s']:g} m/s, modulation "
+        f"{best['modulation']}; wrote {out}/sweep.json and sweep.png\n"
+    )
+    return 0
+
+
 def _sitl_serve(args: argparse.Namespace) -> int:
     from sitl.serve import run
 
@@ -56,6 +75,13 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", help="output folder (default: run.output_dir)")
     ev.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     ev.set_defaults(func=_eval)
+
+    sw = sub.add_parser("sweep", help="cost vs cruise speed and modulation (does each matter?)")
+    sw.add_argument("scenario", help="a packet_loss scenario")
+    sw.add_argument("--episodes", type=int, default=4)
+    sw.add_argument("--seed", type=int, default=0)
+    sw.add_argument("--out", default="results/sweep")
+    sw.set_defaults(func=_sweep)
 
     sitl = sub.add_parser("sitl", help="the simulated MAVLink fleet")
     sitl_sub = sitl.add_subparsers(dest="sitl_command", required=True, metavar="ACTION")

@@ -27,23 +27,36 @@ def _resample_loop(poly: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     return np.stack([north, east], axis=1)
 
 
+def cell_grid(n_uav: int, size_m: tuple[float, float]) -> tuple[int, int]:
+    """(rows, cols) with rows x cols = n_uav whose cells are closest to square."""
+    north, east = size_m
+    pairs = [(r, n_uav // r) for r in range(1, n_uav + 1) if n_uav % r == 0]
+    return min(pairs, key=lambda rc: abs(math.log((north / rc[0]) / (east / rc[1]))))
+
+
 def lawnmower(
     n_uav: int, n_waypoints: int, size_m: tuple[float, float], coverage_m: float | None
 ) -> NDArray[np.float64]:
-    """The area cut into one east-west strip per UAV; each UAV sweeps its strip with
-    north-south legs spaced at most 1.5 coverage radii apart (so the swaths overlap)."""
-    north, east = size_m
-    strip = east / n_uav
-    reach = 1.5 * coverage_m if coverage_m else strip
-    legs = max(2, math.ceil(strip / reach))
-    margin = 0.05 * north
+    """The area cut into one cell per UAV (a rows x cols grid, cells as square as the
+    factors of the fleet size allow); each UAV sweeps its cell with boustrophedon legs
+    along the cell's long side, spaced at most 1.5 coverage radii apart (the swaths
+    overlap), at least two legs per cell."""
+    rows, cols = cell_grid(n_uav, size_m)
+    cn, ce = size_m[0] / rows, size_m[1] / cols
+    along_north = cn >= ce
+    long_len, short_len = (cn, ce) if along_north else (ce, cn)
+    reach = 1.5 * coverage_m if coverage_m else short_len
+    legs = max(2, math.ceil(short_len / reach))
+    margin = 0.05 * long_len
     out = []
     for k in range(n_uav):
-        xs = k * strip + (np.arange(legs) + 0.5) * strip / legs
+        n0, e0 = (k // cols) * cn, (k % cols) * ce
         pts = []
-        for leg, x in enumerate(xs):
-            ends = [margin, north - margin] if leg % 2 == 0 else [north - margin, margin]
-            pts += [(ends[0], x), (ends[1], x)]
+        for leg in range(legs):
+            across = (leg + 0.5) * short_len / legs
+            ends = [margin, long_len - margin] if leg % 2 == 0 else [long_len - margin, margin]
+            for a in ends:
+                pts.append((n0 + a, e0 + across) if along_north else (n0 + across, e0 + a))
         out.append(_resample_loop(np.asarray(pts, dtype=np.float64), n_waypoints))
     return np.stack(out)
 

@@ -16,7 +16,8 @@ Order of events in frame k (t = k dt_frame):
      (Jakes rho from the UAV's speed) still clears the SNR threshold.
   3. Success: min(phi, q) packets leave the queue, the UAV gets the sensor's
      report (battery, queue, visit records), the swarm's AoI of that sensor
-     restarts (sample generated at t).
+     restarts (sample generated at t). Failure: the packets stay queued (ARQ) and
+     the failed transmission counts once in the fading loss (the thesis' f_ij).
   4. Arrivals (Bernoulli lambda_pkt; into a full queue: dropped = overflow loss)
      and harvesting (Bernoulli lambda_energy, one unit, capped at E).
   5. Costs of the frame: fading loss + overflow; AoI evaluated at t + slot_s.
@@ -52,13 +53,14 @@ class FrameResult:
     """What one frame cost, per world (B,) unless noted."""
 
     fading_loss: I64
-    """Packets carried by transmissions that failed (f_ij; they stay queued)."""
+    """Transmissions that failed on the faded channel (sum of the thesis' binary f_ij)."""
     overflow: I64
     """Packets dropped by full queues (g_j)."""
     generated: I64
     delivered: I64
     transmissions: I64
-    failed_transmissions: I64
+    failed_packets: I64
+    """Packets those failed transmissions carried (they stay queued: ARQ)."""
     collisions: I64
     energy_outages: I64
     sensor_energy_j: F
@@ -340,10 +342,10 @@ class World:
         outcome[ok] = SUCCESS
         failed = sending & ~ok
         return {
-            "fading_loss": np.where(failed, n, 0).sum(axis=1),
+            "fading_loss": failed.sum(axis=1),
             "delivered": np.where(ok, n, 0).sum(axis=1),
             "transmissions": sending.sum(axis=1),
-            "failed_transmissions": failed.sum(axis=1),
+            "failed_packets": np.where(failed, n, 0).sum(axis=1),
             "collisions": (reach & ~served).sum(axis=1),
             "energy_outages": (served & ~sending).sum(axis=1),
             "sensor_energy_j": np.where(sending, units, 0).sum(axis=1)

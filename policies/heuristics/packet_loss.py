@@ -95,10 +95,11 @@ class ChannelSA:
 class LargestQueueChannelAware:
     """LQCA, a strong non-learning baseline for the packet-loss problem.
 
-    Sensor and modulation: maximise the expected packets delivered minus the expected
-    packets failed, weighted by overflow urgency, over every in-range sensor and
-    modulation, using each sensor's queue and battery extrapolated from its last report
-    (arrivals at lambda_pkt, harvesting at lambda_energy) and the exact success
+    Sensor and modulation: maximise the expected packets delivered, weighted by overflow
+    urgency, minus the expected fading loss (one per failed transmission), over every
+    in-range sensor and modulation, using each sensor's queue and battery extrapolated
+    from its last report (arrivals at lambda_pkt, harvesting at lambda_energy) and the exact
+    success
     probability of the aged channel at the current speed (noncentral chi-square).
     Speed, by the channel-ageing curve: the fastest speed level at which the backlog in
     range can still be drained while it stays in range, with the success probability of
@@ -149,7 +150,7 @@ class LargestQueueChannelAware:
         units = self.channel.energy_units(p_tx, s.energy_unit_j)
         n = np.minimum(phis, np.floor(q)[..., None])
         urgency = 1.0 + q[..., None] / s.queue_len
-        score = n * (2.0 * p_s - 1.0) * urgency
+        score = n * p_s * urgency - (1.0 - p_s)  # packets moved vs. the expected f_ij
         feasible = obs.in_range[..., None] & (units <= b[..., None]) & (n > 0)
         score = np.where(feasible, score, -np.inf)
         flat = score.reshape(*score.shape[:-2], -1)
