@@ -15,7 +15,6 @@ from scenarios.loader import dump_resolved, load_scenario
 
 def run_eval(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    policy = args.policy or scenario.policy.default
     episodes = args.episodes if args.episodes is not None else scenario.run.episodes
     seed = args.seed if args.seed is not None else scenario.run.seed
     if episodes < 1:
@@ -24,7 +23,8 @@ def run_eval(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
 
-    log = run_episodes(scenario, policy, episodes, seed, progress=not args.quiet)
+    log = run_episodes(scenario, args.policy, episodes, seed, progress=not args.quiet)
+    policy = log.policy
     metrics = {
         "scenario": scenario.name,
         "problem": scenario.problem.value,

@@ -43,6 +43,7 @@ def episode_seeds(seed: int, episodes: int) -> list[int]:
 class EpisodeLog:
     """Per-frame records of a set of episodes (leading dim: episode)."""
 
+    policy: str
     seeds: list[int]
     per_frame: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     """name -> (episodes, frames)."""
@@ -56,16 +57,17 @@ class EpisodeLog:
 
 def run_episodes(
     scenario: Scenario,
-    policy_name: str,
+    policy_name: str | None,
     episodes: int,
     seed: int,
     progress: bool = True,
     substeps: int | None = None,
 ) -> EpisodeLog:
-    """Play `episodes` episodes of `scenario` with the named policy."""
-    from policies.runtime import load_policy
+    """Play `episodes` episodes of `scenario` with the named policy (None: the scenario's
+    own policy.default / policy.per_uav)."""
+    from policies.runtime.base import scenario_policy
 
-    policy = load_policy(policy_name, scenario)
+    policy = scenario_policy(scenario, policy_name)
     seeds = episode_seeds(seed, episodes)
     world = World(scenario, substeps=substeps)
     frames = world.frames
@@ -76,7 +78,7 @@ def run_episodes(
     final = np.zeros(episodes, dtype=np.int64)
     bar = tqdm(
         total=episodes * frames,
-        desc=f"{policy_name} on {scenario.name}",
+        desc=f"{policy.name} on {scenario.name}",
         unit="frame",
         delay=1.0,
         disable=not progress,
@@ -98,6 +100,7 @@ def run_episodes(
                 bar.update(len(chunk))
             final[sl] = world.queue.sum(axis=1)
     return EpisodeLog(
+        policy=policy.name,
         seeds=seeds,
         per_frame=rec,
         initial_queued=initial,

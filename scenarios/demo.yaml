@@ -23,3 +23,4 @@ policy:
 run:
   seed: 1
   output_dir: results/demo
+  episodes: 8

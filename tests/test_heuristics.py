@@ -95,3 +95,25 @@ def test_rstd_is_worst_on_aoi(name: str) -> None:
     others = {p: _aoi(name, p, 8, 5) for p in ("max_aoi", "max_aoi_hover")}
     for p, v in others.items():
         assert v < 0.7 * rstd, (p, v, rstd)
+
+
+def test_per_uav_policies_from_the_scenario() -> None:
+    data = load_scenario(SCENARIO_DIR / "demo.yaml").model_dump(mode="json")
+    data["policy"] = {"default": "chsa", "per_uav": {1: "rsa"}}
+    from scenarios import scenario_from_dict
+
+    sc = scenario_from_dict(data)
+    from policies.runtime.base import scenario_policy
+
+    pol = scenario_policy(sc)
+    world = World(sc)
+    world.reset([3, 4])
+    pol.reset([3, 4])
+    obs = world.observe()
+    mixed = pol.act(obs)
+    chsa = load_policy("chsa", sc).act(obs)
+    assert np.array_equal(mixed.sensor[:, [0, 2]], chsa.sensor[:, [0, 2]])
+    assert np.all(mixed.speed_m_s[:, [0, 2]] == min(sc.fleet.speed_levels_m_s))
+    data["policy"] = {"default": "chsa", "per_uav": {7: "rsa"}}
+    with pytest.raises(PolicyError, match="UAV 7"):
+        scenario_policy(scenario_from_dict(data))
