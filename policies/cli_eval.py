@@ -23,13 +23,19 @@ def run_eval(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
 
-    log = run_episodes(scenario, args.policy, episodes, seed, progress=not args.quiet)
+    substeps = getattr(args, "substeps", None)
+    if substeps is not None and not 1 <= substeps <= 10_000:
+        raise UserError(f"--substeps must be in 1..10000, got {substeps}")
+    log = run_episodes(
+        scenario, args.policy, episodes, seed, progress=not args.quiet, substeps=substeps
+    )
     policy = log.policy
     metrics = {
         "scenario": scenario.name,
         "problem": scenario.problem.value,
         "policy": policy,
         "seed": seed,
+        "substeps": substeps if substeps is not None else scenario.time.train_substeps,
         **summarise(log),
         "resolved_scenario": scenario.model_dump(mode="json"),
         "versions": versions(),

@@ -73,6 +73,12 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, help="number of episodes (default: run.episodes)")
     ev.add_argument("--seed", type=int, help="run seed (default: run.seed)")
     ev.add_argument("--out", help="output folder (default: run.output_dir)")
+    ev.add_argument(
+        "--substeps",
+        type=int,
+        help="vehicle sub-steps per frame (default: time.train_substeps; the SITL's rate is "
+        "physics_hz x dt_frame_s)",
+    )
     ev.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     ev.set_defaults(func=_eval)
 

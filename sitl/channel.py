@@ -19,6 +19,9 @@ SPEED_OF_LIGHT_M_S = 299_792_458.0
 
 FloatArray = NDArray[np.float64]
 
+REL_TOL = 1e-9
+"""Relative slack of the comparisons that the equations make exact ("reaches", whole units)."""
+
 
 def los_probability(elevation_deg: ArrayLike, a: float, b: float) -> FloatArray:
     """Al-Hourani LoS probability, thesis eq. 2: 1 / (1 + a exp(-b (theta - a)))."""
@@ -125,7 +128,7 @@ class ChannelModel:
         c = self.cfg
         r2 = np.asarray(horizontal_sq_m2, dtype=np.float64)
         h = np.asarray(height_m, dtype=np.float64)
-        theta = np.arctan2(h, np.sqrt(r2))
+        theta = np.asarray(np.arctan2(h, np.sqrt(r2)))  # an ndarray even for scalars (out=)
         theta *= -c.los_b * 180.0 / np.pi
         theta += c.los_b * c.los_a
         p_los = np.exp(theta, out=theta)
@@ -152,6 +155,14 @@ class ChannelModel:
             gain_est, modulation, self.noise_w, self.margin_lin, c.k1, c.k2, c.ber
         )
         return np.minimum(req, c.p_max_w)
+
+    def succeeds(
+        self, power_w: ArrayLike, gain_tx: ArrayLike, modulation: ArrayLike
+    ) -> NDArray[np.bool_]:
+        """The success rule: the SNR actually seen reaches the modulation's threshold
+        (up to rounding: with no margin and a channel that did not change, it equals it)."""
+        snr = np.asarray(power_w, dtype=np.float64) * np.asarray(gain_tx, float) / self.noise_w
+        return snr >= self.snr_threshold(modulation) * (1.0 - REL_TOL)
 
     def rho(self, speed_m_s: ArrayLike) -> FloatArray:
         if not self.rayleigh:
@@ -186,4 +197,5 @@ class ChannelModel:
     def energy_units(self, power_w: ArrayLike, energy_unit_j: float) -> NDArray[np.int64]:
         """Battery units one transmission costs: ceil(P t_tx / unit), at least 1."""
         e = np.asarray(power_w, dtype=np.float64) * self.cfg.slot_s / energy_unit_j
-        return np.maximum(1, np.ceil(e - 1e-12)).astype(np.int64)
+        # relative slack: P t / unit that is a whole number up to rounding costs that number
+        return np.maximum(1, np.ceil(e * (1.0 - REL_TOL))).astype(np.int64)

@@ -92,7 +92,16 @@ def from_file(scenario: Scenario) -> NDArray[np.float64]:
         )
     if len(loops[0]) < 2:
         raise ScenarioError(f"{path}: each UAV needs at least 2 waypoints")
-    return np.stack(loops)
+    size = np.asarray(scenario.area.size_m)
+    out = np.stack(loops)
+    bad = np.argwhere(np.any((out < 0) | (out > size), axis=-1))
+    if bad.size:
+        k, n = (int(x) for x in bad[0])
+        raise ScenarioError(
+            f"{path}: waypoint {n} of UAV {k} at {tuple(out[k, n])} lies outside the area "
+            f"[0, {size[0]}] x [0, {size[1]}] m"
+        )
+    return out
 
 
 def waypoints(scenario: Scenario) -> NDArray[np.float64] | None:

@@ -1,0 +1,1 @@
+"""The uasnet test suite."""
