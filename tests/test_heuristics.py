@@ -85,8 +85,17 @@ def test_packet_loss_ordering_on_the_paper_scenario() -> None:
     rsa = _loss("madrl_sa_paper", "rsa", 6, 11)
     chsa = _loss("madrl_sa_paper", "chsa", 6, 11)
     lqca = _loss("madrl_sa_paper", "lqca", 6, 11)
-    assert chsa < 0.85 * rsa, (rsa, chsa)
-    assert lqca < 0.85 * chsa, (chsa, lqca)
+    # measured over seeds 20-25: chsa/rsa 0.31-0.34, lqca/chsa 0.33-0.35
+    assert chsa < 0.6 * rsa, (rsa, chsa)
+    assert lqca < 0.6 * chsa, (chsa, lqca)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["demo", "madrl_sa_paper"])
+@pytest.mark.parametrize("seed", [101, 202, 303])
+def test_packet_loss_ordering_over_seeds(name: str, seed: int) -> None:
+    rsa, chsa, lqca = (_loss(name, p, 8, seed) for p in ("rsa", "chsa", "lqca"))
+    assert lqca < chsa < rsa, (rsa, chsa, lqca)
 
 
 @pytest.mark.parametrize("name", ["mfhppo_paper", "mfhppo_normal", "mfhppo_square"])
