@@ -28,7 +28,7 @@ Order of events in frame k (t = k dt_frame):
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -167,7 +167,7 @@ class World:
         self._wind = np.zeros((B, self.substeps, I, 3))
         self.last_velocity_cmd = np.zeros((B, I, 2))
         self.last_sensor = np.full((B, I), NO_SENSOR, dtype=np.int64)
-        self._begin_frame()
+        self.begin_frame()
 
     def _initial_fill(self, fill: InitialFill, cap: int) -> I64:
         J = self.n_sensor
@@ -181,7 +181,7 @@ class World:
     def done(self) -> bool:
         return self.frame >= self.frames
 
-    def _begin_frame(self) -> None:
+    def begin_frame(self) -> None:
         """Geometry, mean gains and this frame's block fading."""
         dn = self.pos[:, :, 0, None] - self.sensors_ne[:, 0]
         de = self.pos[:, :, 1, None] - self.sensors_ne[:, 1]
@@ -270,25 +270,58 @@ class World:
         return sensor, phi
 
     def step(self, action: Action) -> FrameResult:
+        """One frame: play_frame (radio and sensors), the vehicles fly the frame, end_frame."""
+        result = self.play_frame(action)
+        energy = self._move(action)
+        self.end_frame()
+        return replace(result, uav_energy_j=energy)
+
+    def play_frame(self, action: Action) -> FrameResult:
+        """Steps 2-5 of the frame (beacons, transmissions, arrivals, harvesting, costs) with
+        the vehicles where they are; uav_energy_j is left at zero.
+
+        `step` calls it; a driver that flies the vehicles itself (the SITL) calls
+        `play_frame`, moves its vehicles, hands their state to `set_vehicles` and calls
+        `end_frame`, so that both drivers run this very code."""
         if self.done:
             raise RuntimeError("episode is over: call reset()")
         sensor, phi = self._check_action(action)
         tx = self._transmit(sensor, phi)
         overflow, generated = self._sensors_evolve()
         aoi = self.time_s + self.scenario.channel.slot_s - self.t_gen
-        uav_energy = self._move(action)
         self.last_sensor = sensor.copy()
-        self.frame += 1
-        self.time_s = self.frame * self.dt
-        self._begin_frame()
+        if self.problem is Problem.AOI:
+            self.last_velocity_cmd = np.array(action.velocity_ne_m_s, dtype=np.float64)
         return FrameResult(
             overflow=overflow,
             generated=generated,
             aoi_mean_s=aoi.mean(axis=1),
             aoi_max_s=aoi.max(axis=1),
-            uav_energy_j=uav_energy,
+            uav_energy_j=np.zeros(self.batch),
             **tx,
         )
+
+    def set_vehicles(
+        self, position_ned_m: F, velocity_ned_m_s: F, waypoint_index: I64 | None = None
+    ) -> None:
+        """Vehicle state from an external driver, shape (B, I, 3) each, and (packet-loss
+        problem) the waypoint each vehicle is flying to, shape (B, I)."""
+        pos = np.asarray(position_ned_m, dtype=np.float64)
+        vel = np.asarray(velocity_ned_m_s, dtype=np.float64)
+        shape = (self.batch, self.n_uav, 3)
+        if pos.shape != shape or vel.shape != shape:
+            raise ValueError(f"vehicle state must have shape {shape}, got {pos.shape}, {vel.shape}")
+        self.pos, self.vel = pos.copy(), vel.copy()
+        if waypoint_index is not None:
+            self.wp_index = (
+                np.asarray(waypoint_index, dtype=np.int64).reshape(self.batch, -1).copy()
+            )
+
+    def end_frame(self) -> None:
+        """Advance time by one frame and begin the next (geometry, gains, fading)."""
+        self.frame += 1
+        self.time_s = self.frame * self.dt
+        self.begin_frame()
 
     def _transmit(self, sensor: I64, phi: I64) -> dict[str, NDArray]:
         B, I = self.batch, self.n_uav
@@ -455,6 +488,5 @@ class World:
             self._fence_in(size)
             hspeed[k] = np.hypot(self.vel[..., 0], self.vel[..., 1])
         energy = propulsion_power_w(hspeed, sc.fleet.propulsion).sum(axis=0) * h
-        self.last_velocity_cmd = cmd_ne.copy()
         self.uav_energy_j += energy
         return energy.sum(axis=1)

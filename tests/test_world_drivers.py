@@ -1,0 +1,42 @@
+"""Two drivers, one model: stepping the World equals playing its frames with the vehicles
+flown elsewhere (as the SITL does) and handed back through set_vehicles."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import pytest
+
+from scenarios import load_scenario
+from sitl.world import World
+from tests.conftest import SCENARIO_DIR
+from tests.helpers import random_action
+
+
+@pytest.mark.parametrize("name", ["demo", "mfhppo_paper"])
+def test_external_vehicle_driver_matches_step(name: str) -> None:
+    sc = load_scenario(SCENARIO_DIR / f"{name}.yaml")
+    inproc, external = World(sc), World(sc)
+    inproc.reset([4, 5])
+    external.reset([4, 5])
+    rng = np.random.default_rng(0)
+    for _ in range(15):
+        action = random_action(rng, sc, inproc.observe())
+        a = inproc.step(action)
+        b = external.play_frame(action)
+        external.set_vehicles(inproc.pos, inproc.vel, inproc.wp_index)  # "the SITL flew them"
+        external.end_frame()
+        for f in fields(a):
+            if f.name != "uav_energy_j":
+                assert np.array_equal(getattr(a, f.name), getattr(b, f.name)), f.name
+        oa, ob = inproc.observe(), external.observe()
+        for f in fields(oa):
+            np.testing.assert_array_equal(getattr(oa, f.name), getattr(ob, f.name), f.name)
+
+
+def test_set_vehicles_checks_shapes() -> None:
+    w = World(load_scenario(SCENARIO_DIR / "demo.yaml"))
+    w.reset([0])
+    with pytest.raises(ValueError, match=r"shape \(1, 3, 3\)"):
+        w.set_vehicles(np.zeros((3, 3)), np.zeros((3, 3)))
