@@ -1,0 +1,324 @@
+"""The SITL fleet: every UAV of a scenario as a MAVLink endpoint, stepped together in one process.
+
+The vehicle kinematics are the world model's (sitl.vehicle.integrate), vectorised
+over the fleet and stepped at the scenario's physics_hz. Time is the fleet's own
+simulated clock: `tick()` advances it by one physics step (lockstep: tests and
+`serve --lockstep` call it), `run_realtime()` paces ticks against a ScaledClock
+(real time x speed-up) and answers packets as soon as they arrive.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import selectors
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from scenarios.schema import Scenario
+from sitl.clock import Clock
+from sitl.mavlink.autopilot import Autopilot
+from sitl.mavlink.endpoint import COMPID, VehicleEndpoint
+from sitl.mavlink.link import Link, LinkError
+from sitl.mavlink.params import ParamStore, param_specs
+from sitl.mavlink.signing import parse_key
+from sitl.mavlink.tlog import TlogWriter
+from sitl.trajectories import waypoints
+from sitl.vehicle import VehicleLimits, integrate, position_command, propulsion_power_w
+from sitl.world import initial_positions
+
+PX4_API_LOCAL_OFFSET = 40  # PX4 SITL: the vehicle listens on 14580+k and sends to 14540+k
+PX4_GCS_LOCAL_OFFSET = 4020  # ... and listens on 18570+k for its GCS link to 14550
+
+
+MAX_VEHICLES = 254
+MAX_BURST = 5  # physics steps run back to back when behind, between two input polls
+
+
+class FleetError(Exception):
+    """A configuration or environment problem a user can fix (bad key, port in use, ...)."""
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    bind_address: str = "127.0.0.1"
+    peer_address: str = "127.0.0.1"
+    api_base_port: int = 14540
+    gcs_port: int = 14550
+    api_local_base: int | None = None
+    """Vehicle k binds its API link to api_local_base + k (default api_base_port + 40; 0: any)."""
+    gcs_local_base: int | None = None
+    """Vehicle k binds its GCS link to gcs_local_base + k (default gcs_port + 4020; 0: any)."""
+    gcs_link: bool = True
+    signing_key: bytes | None = None
+    tlog_dir: Path | None = None
+    gps_noise_m: float = 0.3
+    seed: int = 0
+    count: int | None = None
+    """Override the scenario's fleet.count (benchmarks)."""
+    strict: bool = False
+    """Raise on an error while handling a message instead of counting it (tests)."""
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, **overrides: object) -> FleetConfig:
+        net = scenario.network
+        key = None
+        if net.signing_key_hex:
+            try:
+                key = parse_key(net.signing_key_hex)
+            except ValueError as exc:
+                raise FleetError(f"network.signing_key_hex: {exc}") from exc
+        base: dict[str, object] = {
+            "bind_address": net.bind_address,
+            "api_base_port": net.api_base_port,
+            "gcs_port": net.gcs_port,
+            "signing_key": key,
+            "seed": scenario.run.seed,
+        }
+        base.update(overrides)
+        return cls(**base)  # type: ignore[arg-type]
+
+
+def _is_loopback(addr: str) -> bool:
+    try:
+        return ipaddress.ip_address(addr).is_loopback
+    except ValueError:
+        return addr == "localhost"
+
+
+@dataclass
+class FleetStats:
+    ticks: int = 0
+    late_ticks: int = 0
+    max_lag_s: float = 0.0
+    messages_in: int = 0
+    tick_wall_s: list[float] = field(default_factory=list)
+
+
+class Fleet:
+    def __init__(
+        self,
+        scenario: Scenario,
+        config: FleetConfig | None = None,
+        wall: Callable[[], float] = time.time,
+    ) -> None:
+        cfg = config or FleetConfig.from_scenario(scenario)
+        if not _is_loopback(cfg.bind_address) and cfg.signing_key is None:
+            raise FleetError(
+                f"binding to {cfg.bind_address} (not loopback) needs MAVLink signing: set "
+                "network.signing_key_hex to 64 hex characters"
+            )
+        self.scenario = scenario
+        self.config = cfg
+        self.limits = VehicleLimits.from_config(scenario.fleet.limits)
+        self.n = cfg.count if cfg.count is not None else scenario.fleet.count
+        if not 1 <= self.n <= MAX_VEHICLES:
+            raise FleetError(
+                f"a MAVLink fleet has 1 to {MAX_VEHICLES} vehicles (system ids 1+k, 255 is the "
+                f"GCS's), got {self.n}"
+            )
+        self.dt = 1.0 / scenario.time.physics_hz
+        self.wind_sigma = scenario.fleet.wind_sigma_m_sqrt_s
+        self.t = 0.0
+        self.stats = FleetStats()
+        self._rng = np.random.default_rng([cfg.seed, 0x5171])
+        start = self._start_positions(scenario)
+        self.pos = np.zeros((self.n, 3))
+        self.pos[:, :2] = start
+        self.vel = np.zeros((self.n, 3))
+        self.energy_wh = np.full(self.n, scenario.fleet.battery_wh)
+        self.power_w = np.zeros(self.n)
+        self._power_every = max(1, round(0.1 / self.dt))
+        self._armed_count = 0
+        self.tlogs: list[TlogWriter] = []
+        self.endpoints: list[VehicleEndpoint] = []
+        self.autopilots: list[Autopilot] = []
+        epoch = wall()
+        try:
+            for k in range(self.n):
+                self._add_vehicle(k, start[k], epoch, wall)
+        except LinkError as exc:
+            self.close()
+            raise FleetError(str(exc)) from exc
+        except BaseException:
+            self.close()
+            raise
+
+    def _start_positions(self, scenario: Scenario) -> np.ndarray:
+        start = initial_positions(scenario, waypoints(scenario))
+        if len(start) >= self.n:
+            return np.asarray(start[: self.n], dtype=float)
+        # more vehicles than the scenario places (benchmarks): a 5 m grid near the origin
+        k = np.arange(self.n)
+        cols = int(np.ceil(np.sqrt(self.n)))
+        return np.stack([5.0 + 5.0 * (k // cols), 5.0 + 5.0 * (k % cols)], axis=1)
+
+    def _add_vehicle(
+        self, k: int, start_ne: np.ndarray, epoch: float, wall: Callable[[], float]
+    ) -> None:
+        cfg, sc = self.config, self.scenario
+        sysid = 1 + k
+        params = ParamStore(param_specs(sc, sysid, cfg.gps_noise_m))
+        ap = Autopilot(
+            sysid,
+            sc.area.home,
+            (float(start_ne[0]), float(start_ne[1])),
+            params,
+            sc.fleet.battery_wh,
+        )
+        tlog = None
+        if cfg.tlog_dir is not None:
+            tlog = TlogWriter(Path(cfg.tlog_dir) / f"vehicle_{sysid}.tlog", epoch)
+            self.tlogs.append(tlog)
+        api_local = (
+            cfg.api_local_base
+            if cfg.api_local_base is not None
+            else (cfg.api_base_port + PX4_API_LOCAL_OFFSET)
+        )
+        links = [
+            Link(
+                "API",
+                (cfg.bind_address, api_local + k if api_local else 0),
+                (cfg.peer_address, cfg.api_base_port + k),
+                sysid,
+                COMPID,
+                cfg.signing_key,
+                tlog,
+                wall,
+            )
+        ]
+        if cfg.gcs_link:
+            gcs_local = (
+                cfg.gcs_local_base
+                if cfg.gcs_local_base is not None
+                else (cfg.gcs_port + PX4_GCS_LOCAL_OFFSET)
+            )
+            try:
+                links.append(
+                    Link(
+                        "GCS",
+                        (cfg.bind_address, gcs_local + k if gcs_local else 0),
+                        (cfg.peer_address, cfg.gcs_port),
+                        sysid,
+                        COMPID,
+                        cfg.signing_key,
+                        tlog,
+                        wall,
+                        tlog_outgoing=False,
+                    )
+                )
+            except LinkError:
+                links[0].close()
+                raise
+        rng = np.random.default_rng([cfg.seed, sysid])
+        self.endpoints.append(
+            VehicleEndpoint(ap, params, links, rng, uid=0x5171_0000 + sysid, strict=cfg.strict)
+        )
+        self.autopilots.append(ap)
+
+    # ---------------------------------------------------------------- stepping
+    def poll(self) -> int:
+        n = 0
+        for ep in self.endpoints:
+            n += ep.poll(self.t)
+        self.stats.messages_in += n
+        return n
+
+    def tick(self, poll: bool = True) -> None:
+        """One physics step: input (unless the caller polled), control, kinematics, telemetry."""
+        if poll:
+            self.poll()
+        aps = self.autopilots
+        ctrl = np.array([ap.decide() for ap in aps], dtype=np.float64).reshape(self.n, 12)
+        mask, target, ff = ctrl[:, 0:3], ctrl[:, 3:6], ctrl[:, 6:9]
+        lim = self.limits
+        # per axis: a position target (the world model's P law, + feed-forward) or a velocity
+        aimed = np.where(mask > 0.0, target, self.pos)
+        v_cmd = position_command(self.pos, aimed, lim, ff)
+        hcap = ctrl[:, 9]
+        h = np.hypot(v_cmd[:, 0], v_cmd[:, 1])
+        scale = np.where(h > hcap, hcap / np.maximum(h, 1e-12), 1.0)
+        v_cmd[:, 0] *= scale
+        v_cmd[:, 1] *= scale
+        v_cmd[:, 2] = np.clip(v_cmd[:, 2], -ctrl[:, 10], ctrl[:, 11])
+        flying = np.array([ap.in_air for ap in aps], dtype=bool)
+        armed = np.array([ap.armed for ap in aps], dtype=bool)
+        noise = None
+        if self.wind_sigma > 0:
+            noise = self._rng.standard_normal((self.n, 3)) * flying[:, None]
+        pos, vel = integrate(self.pos, self.vel, v_cmd, self.dt, lim, self.wind_sigma, noise)
+        below = pos[:, 2] > 0.0
+        if below.any():
+            pos[below, 2] = 0.0
+            vel[below, 2] = np.minimum(vel[below, 2], 0.0)
+        parked = ~armed & ~flying
+        if parked.any():
+            pos[parked] = self.pos[parked]
+            vel[parked] = 0.0
+        if self.stats.ticks % self._power_every == 0 or armed.sum() != self._armed_count:
+            # the propulsion power changes slowly: evaluate it at ~10 Hz, integrate every tick
+            speed = np.hypot(vel[:, 0], vel[:, 1])
+            self.power_w = np.where(
+                armed, propulsion_power_w(speed, self.scenario.fleet.propulsion), 0.0
+            )
+            self._armed_count = int(armed.sum())
+        self.energy_wh = np.maximum(self.energy_wh - self.power_w * self.dt / 3600.0, 0.0)
+        self.pos, self.vel = pos, vel
+        self.t += self.dt
+        self.stats.ticks += 1
+        pl, vl = pos.tolist(), vel.tolist()
+        el, pw = self.energy_wh.tolist(), self.power_w.tolist()
+        t, dt = self.t, self.dt
+        for k, ap in enumerate(aps):
+            ap.observe(t, tuple(pl[k]), tuple(vl[k]), el[k], pw[k], dt)  # type: ignore[arg-type]
+        for ep in self.endpoints:
+            ep.tick(t)
+
+    def run_for(self, sim_s: float) -> None:
+        """Lockstep: advance simulated time by sim_s (whole physics steps)."""
+        for _ in range(max(1, round(sim_s / self.dt))):
+            self.tick()
+
+    def run_realtime(
+        self, clock: Clock, should_stop: Callable[[], bool], max_wait_s: float = 0.05
+    ) -> None:
+        """Tick at physics_hz on `clock`, answering packets as they arrive, until should_stop()."""
+        sel = selectors.DefaultSelector()
+        for ep in self.endpoints:
+            for link in ep.links:
+                sel.register(link.sock, selectors.EVENT_READ, ep)
+        try:
+            while not should_stop():
+                due = self.t + self.dt
+                delay = clock.wall_delay_until(due)
+                if delay > 0:
+                    for key, _ in sel.select(timeout=min(delay, max_wait_s)):
+                        ep = key.data
+                        self.stats.messages_in += ep.poll(self.t)
+                    continue
+                lag = clock.now() - due
+                if lag > self.dt:
+                    self.stats.late_ticks += 1
+                    self.stats.max_lag_s = max(self.stats.max_lag_s, lag)
+                # behind by several steps (high speed-up): catch up in a burst, polling once
+                burst = min(MAX_BURST, 1 + int(lag / self.dt)) if lag > 0 else 1
+                for key, _ in sel.select(timeout=0):  # one syscall instead of a recv per link
+                    self.stats.messages_in += key.data.poll(self.t)
+                for _ in range(burst):
+                    self.tick(poll=False)
+                if self.stats.ticks % 100 < burst:
+                    for tl in self.tlogs:
+                        tl.flush()
+        finally:
+            sel.close()
+
+    def close(self) -> None:
+        for ep in self.endpoints:
+            for link in ep.links:
+                link.close()
+        for tl in self.tlogs:
+            tl.close()
+        self.tlogs = []

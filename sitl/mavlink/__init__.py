@@ -1,0 +1,1 @@
+"""The simulated autopilot's MAVLink side: one PX4-flavoured vehicle endpoint per UAV."""

@@ -1,0 +1,768 @@
+"""The simulated autopilot's flight logic: arming, PX4 modes, offboard, failsafe, missions, RTL.
+
+Pure logic, no I/O. The fleet feeds it the vehicle state every physics tick
+(`update`) and integrates the control target it returns with the shared
+world-model kinematics (sitl.vehicle). Everything it decides runs on
+simulated seconds, so every timeout scales with the speed-up. What the
+vehicle has to tell its clients (STATUSTEXT, MISSION_ITEM_REACHED, a new
+home) goes to `events`, which the endpoint drains.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mav
+
+from scenarios.schema import Home
+from sitl.geodesy import geodetic_to_ned, ned_to_geodetic
+from sitl.mavlink.mission import MissionItem
+from sitl.mavlink.modes import FlightMode
+from sitl.mavlink.params import ParamStore
+from sitl.mavlink.setpoints import Setpoint
+
+M = mav
+Vec3 = tuple[float, float, float]
+# (mask x, y, z, target x, y, z, feed-forward vx, vy, vz, horizontal cap, up cap, down cap)
+Control = tuple[float, float, float, float, float, float, float, float, float, float, float, float]
+
+IN_AIR_HEIGHT_M = 0.3
+ON_GROUND_HEIGHT_M = 0.05
+STREAM_MIN_RATE_HZ = 2.0
+STREAM_MIN_DURATION_S = 1.0
+ALT_ACCEPT_M = 0.8
+
+
+@dataclass
+class Event:
+    kind: str  # "text", "reached", "home", "mode"
+    severity: int = M.MAV_SEVERITY_INFO
+    text: str = ""
+    seq: int = 0
+
+
+@dataclass
+class MissionRun:
+    items: list[MissionItem] = field(default_factory=list)
+    current: int = 0
+    state: int = M.MISSION_STATE_NO_MISSION
+    item_started: float | None = None  # when the vehicle got to the current item's position
+    jumps_done: dict[int, int] = field(default_factory=dict)
+    speed: float | None = None
+
+
+def wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class Autopilot:
+    """One simulated PX4 multirotor's commander, navigator and position controller."""
+
+    def __init__(
+        self,
+        sysid: int,
+        area_home: Home,
+        start_ne: tuple[float, float],
+        params: ParamStore,
+        battery_wh: float,
+    ) -> None:
+        self.sysid = sysid
+        self.area_home = area_home
+        self.origin: Vec3 = (float(start_ne[0]), float(start_ne[1]), 0.0)
+        self.params = params
+        self.battery_capacity_wh = battery_wh
+        self.battery_wh = battery_wh
+        self.pos: Vec3 = self.origin
+        self.vel: Vec3 = (0.0, 0.0, 0.0)
+        self.acc: Vec3 = (0.0, 0.0, 0.0)
+        self.yaw = 0.0
+        self.yaw_rate = 0.0
+        self.armed = False
+        self.mode = FlightMode.AUTO_LOITER
+        self.in_air = False
+        self.has_flown = False
+        self.armed_since = 0.0
+        self.landed_since = 0.0
+        self.home: Vec3 = self.origin
+        self.now = 0.0
+        self.events: list[Event] = []
+        self.mission = MissionRun()
+        # mode targets
+        self.hold: Vec3 = self.origin
+        self.hold_speed: float | None = None
+        self.takeoff_z: float | None = None
+        self.land_xy: tuple[float, float] | None = None
+        self.rtl_phase = "climb"
+        self.rtl_delay_until: float | None = None
+        self._return_z = 0.0
+        # offboard
+        self.setpoint: Setpoint | None = None
+        self.sp_time = -math.inf
+        self.sp_stream_start = -math.inf
+        self.failsafe_until: float | None = None
+        self.failsafe_reason = ""
+        self.control: Control = (0.0,) * 12  # type: ignore[assignment]
+        self.clamped = False
+        self.power_w = 0.0
+        self._yaw_dt = 0.0
+
+    # ------------------------------------------------------------- helpers
+    def p(self, name: str) -> float:
+        return self.params[name]
+
+    def text(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
+        self.events.append(Event("text", severity, text))
+
+    @property
+    def height_m(self) -> float:
+        """Height above the (flat) ground, the area frame's z = 0."""
+        return -self.pos[2]
+
+    @property
+    def home_alt_amsl(self) -> float:
+        return self.area_home.alt_m - self.home[2]
+
+    def global_position(self) -> tuple[float, float, float]:
+        return ned_to_geodetic(self.pos[0], self.pos[1], self.pos[2], self.area_home)
+
+    def ned_to_geo(self, p: Vec3) -> tuple[float, float, float]:
+        return ned_to_geodetic(p[0], p[1], p[2], self.area_home)
+
+    def local(self, p: Vec3) -> Vec3:
+        o = self.origin
+        return (p[0] - o[0], p[1] - o[1], p[2] - o[2])
+
+    def ned_of(self, lat: float, lon: float, alt_amsl: float) -> Vec3:
+        return geodetic_to_ned(lat, lon, alt_amsl, self.area_home)
+
+    def item_position(self, it: MissionItem) -> Vec3:
+        """Area-frame position of a mission item (lat/lon 0 or missing: current position)."""
+        if (it.x == 0 and it.y == 0) or it.x == 0x7FFFFFFF:
+            n, e = self.pos[0], self.pos[1]
+        else:
+            n, e, _ = self.ned_of(it.lat_deg, it.lon_deg, 0.0)
+        if not math.isfinite(it.z):
+            d = self.pos[2]
+        elif it.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            d = self.home[2] - it.z
+        elif it.frame in (M.MAV_FRAME_GLOBAL_TERRAIN_ALT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT):
+            d = -it.z
+        else:
+            d = self.area_home.alt_m - it.z
+        return (n, e, min(d, 0.0))
+
+    @property
+    def landed_state(self) -> int:
+        if not self.in_air:
+            if self.armed and self.mode is FlightMode.AUTO_TAKEOFF:
+                return M.MAV_LANDED_STATE_TAKEOFF
+            return M.MAV_LANDED_STATE_ON_GROUND
+        if self.mode is FlightMode.AUTO_TAKEOFF:
+            return M.MAV_LANDED_STATE_TAKEOFF
+        if self.mode is FlightMode.AUTO_LAND or (
+            self.mode is FlightMode.AUTO_RTL and self.rtl_phase == "land"
+        ):
+            return M.MAV_LANDED_STATE_LANDING
+        return M.MAV_LANDED_STATE_IN_AIR
+
+    # --------------------------------------------------------------- checks
+    def gps_ok(self) -> bool:
+        return self.p("SIM_GPS_BLOCK") < 0.5
+
+    @property
+    def battery_fraction(self) -> float:
+        return max(0.0, self.battery_wh / self.battery_capacity_wh)
+
+    def prearm_failure(self) -> str | None:
+        """Why arming is refused now (None: the pre-arm checks pass)."""
+        if not self.gps_ok():
+            return "Arming denied: GPS has no fix"
+        if self.battery_fraction < self.p("BAT_CRIT_THR"):
+            return "Arming denied: battery critically low"
+        if self.mode is FlightMode.OFFBOARD and not self.stream_alive():
+            return "Arming denied: no offboard setpoints"
+        if self.mode is FlightMode.AUTO_MISSION and not self.mission.items:
+            return "Arming denied: no valid mission"
+        return None
+
+    def stream_alive(self) -> bool:
+        return self.now - self.sp_time <= self.p("COM_OF_LOSS_T")
+
+    def stream_recent(self) -> bool:
+        """The last setpoint is no older than the 2 Hz stream period."""
+        return self.now - self.sp_time <= 1.0 / STREAM_MIN_RATE_HZ
+
+    def stream_established(self) -> bool:
+        """Setpoints have arrived at > 2 Hz for > 1 s (PX4's rule for engaging OFFBOARD)."""
+        return (
+            self.setpoint is not None
+            and self.now - self.sp_time <= 1.0 / STREAM_MIN_RATE_HZ
+            and self.now - self.sp_stream_start >= STREAM_MIN_DURATION_S
+        )
+
+    # ------------------------------------------------------- arm / disarm
+    def arm(self, force: bool) -> tuple[int, str]:
+        if self.armed:
+            return M.MAV_RESULT_ACCEPTED, ""
+        if not force:
+            why = self.prearm_failure()
+            if why:
+                return M.MAV_RESULT_DENIED, why
+        self.armed = True
+        self.armed_since = self.now
+        self.has_flown = self.in_air
+        self.set_home(self.pos if not self.in_air else self.home)
+        self.mission.jumps_done.clear()
+        if self.mode is FlightMode.AUTO_TAKEOFF and not self.in_air:
+            self._start_takeoff(self.takeoff_z)
+        elif not self.in_air:
+            self.hold = self.pos
+        self.text("Armed", M.MAV_SEVERITY_INFO)
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    def disarm(self, force: bool, reason: str = "") -> tuple[int, str]:
+        if not self.armed:
+            return M.MAV_RESULT_ACCEPTED, ""
+        if self.in_air and not force:
+            return M.MAV_RESULT_DENIED, "Disarming denied: not landed"
+        self.armed = False
+        self.failsafe_until = None
+        self.text("Disarmed" + (f" ({reason})" if reason else ""), M.MAV_SEVERITY_INFO)
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    def set_home(self, p: Vec3) -> None:
+        self.home = (p[0], p[1], min(p[2], 0.0))
+        self.events.append(Event("home"))
+
+    # ---------------------------------------------------------------- modes
+    def set_mode(self, mode: FlightMode, user: bool = True) -> tuple[int, str]:
+        """Switch mode as PX4's commander would; returns (MAV_RESULT, reason)."""
+        if mode.needs_manual_input:
+            return M.MAV_RESULT_DENIED, f"{mode.name} needs manual control input (no RC in SITL)"
+        if mode is FlightMode.OFFBOARD and not self.stream_established():
+            return (
+                M.MAV_RESULT_TEMPORARILY_REJECTED,
+                "Switching to Offboard is currently not available: no setpoint stream",
+            )
+        if mode is FlightMode.AUTO_MISSION and not self.mission.items:
+            return M.MAV_RESULT_TEMPORARILY_REJECTED, "Mission mode not available: no mission"
+        if user:
+            self.failsafe_until = None
+        if mode is self.mode:
+            return M.MAV_RESULT_ACCEPTED, ""
+        self._enter(mode)
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    def _enter(self, mode: FlightMode) -> None:
+        prev = self.mode
+        self.mode = mode
+        self.hold_speed = None
+        if mode in (
+            FlightMode.AUTO_LOITER,
+            FlightMode.POSCTL,
+            FlightMode.ALTCTL,
+            FlightMode.AUTO_READY,
+        ):
+            self.hold = self._braking_point()
+        elif mode is FlightMode.AUTO_TAKEOFF:
+            self._start_takeoff(None)
+        elif mode is FlightMode.AUTO_LAND:
+            self.land_xy = (self.pos[0], self.pos[1])
+        elif mode is FlightMode.AUTO_RTL:
+            self.rtl_phase = "climb"
+            self.rtl_delay_until = None
+        elif mode is FlightMode.AUTO_MISSION:
+            run = self.mission
+            if run.state == M.MISSION_STATE_COMPLETE:
+                run.current = 0
+                run.jumps_done.clear()
+            run.item_started = None
+            run.state = M.MISSION_STATE_ACTIVE
+        if prev is FlightMode.AUTO_MISSION and mode is not FlightMode.AUTO_MISSION:
+            if self.mission.state == M.MISSION_STATE_ACTIVE:
+                self.mission.state = M.MISSION_STATE_PAUSED
+        self.events.append(Event("mode"))
+
+    def _braking_point(self) -> Vec3:
+        if not self.in_air:
+            return self.pos
+        tau = 0.3  # about the velocity lag: where a braking multirotor comes to rest
+        p, v = self.pos, self.vel
+        return (p[0] + v[0] * tau, p[1] + v[1] * tau, min(p[2] + v[2] * tau, -IN_AIR_HEIGHT_M))
+
+    def _start_takeoff(self, target_z: float | None) -> None:
+        if target_z is None:
+            target_z = (
+                self.pos[2] - self.p("MIS_TAKEOFF_ALT")
+                if not self.in_air
+                else min(self.pos[2], self.home[2] - self.p("MIS_TAKEOFF_ALT"))
+            )
+        self.takeoff_z = target_z
+        self.hold = (self.pos[0], self.pos[1], target_z)
+
+    def takeoff(self, alt_amsl: float, lat: float, lon: float) -> tuple[int, str]:
+        """NAV_TAKEOFF: finite p7 is an AMSL altitude, NaN means current + MIS_TAKEOFF_ALT."""
+        if self.mode is FlightMode.AUTO_TAKEOFF and self.in_air:
+            return M.MAV_RESULT_ACCEPTED, ""  # a retransmit while climbing
+        if math.isfinite(alt_amsl):
+            z = self.area_home.alt_m - alt_amsl
+            if z > -IN_AIR_HEIGHT_M:
+                return M.MAV_RESULT_DENIED, "Takeoff denied: altitude below ground"
+        elif self.in_air:
+            # PX4: the takeoff altitude is MIS_TAKEOFF_ALT above home; never descend for it
+            z = min(self.home[2] - self.p("MIS_TAKEOFF_ALT"), self.pos[2])
+        else:
+            z = self.pos[2] - self.p("MIS_TAKEOFF_ALT")
+        self.failsafe_until = None
+        if self.mode is not FlightMode.AUTO_TAKEOFF:
+            self._enter(FlightMode.AUTO_TAKEOFF)
+        self._start_takeoff(z)
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    def land(self, lat: float, lon: float) -> tuple[int, str]:
+        self.failsafe_until = None
+        if self.mode is not FlightMode.AUTO_LAND:
+            self._enter(FlightMode.AUTO_LAND)
+        if math.isfinite(lat) and math.isfinite(lon) and (lat, lon) != (0.0, 0.0):
+            n, e, _ = self.ned_of(lat, lon, 0.0)
+            self.land_xy = (n, e)
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    def reposition(self, target: Vec3, speed: float) -> tuple[int, str]:
+        if not self.armed or not self.in_air:
+            return M.MAV_RESULT_TEMPORARILY_REJECTED, "Reposition rejected: not flying"
+        self.failsafe_until = None
+        if self.mode is not FlightMode.AUTO_LOITER:
+            self._enter(FlightMode.AUTO_LOITER)
+        self.hold = (target[0], target[1], min(target[2], -IN_AIR_HEIGHT_M))
+        self.hold_speed = speed if speed > 0 else None
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    def change_speed(self, speed_type: int, speed: float) -> tuple[int, str]:
+        if speed == -2:
+            self.mission.speed = None
+            self.hold_speed = None
+            return M.MAV_RESULT_ACCEPTED, ""
+        if speed_type not in (0, 1) or speed == -1:
+            return M.MAV_RESULT_ACCEPTED, ""  # airspeed / climb / descent: nothing to change
+        if not (math.isfinite(speed) and speed > 0):
+            return M.MAV_RESULT_DENIED, "Change speed denied: speed must be > 0"
+        self.mission.speed = speed
+        if self.hold_speed is not None:
+            self.hold_speed = speed
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    # -------------------------------------------------------------- mission
+    def set_plan(self, items: list[MissionItem]) -> None:
+        run = self.mission
+        run.items = items
+        run.current = 0
+        run.item_started = None
+        run.jumps_done.clear()
+        run.state = M.MISSION_STATE_NOT_STARTED if items else M.MISSION_STATE_NO_MISSION
+        if not items and self.mode is FlightMode.AUTO_MISSION:
+            self._enter(FlightMode.AUTO_LOITER)
+        elif items and self.mode is FlightMode.AUTO_MISSION:
+            run.state = M.MISSION_STATE_ACTIVE
+
+    def set_current(self, seq: int) -> bool:
+        run = self.mission
+        if not 0 <= seq < len(run.items):
+            return False
+        run.current = seq
+        run.item_started = None
+        if run.state == M.MISSION_STATE_COMPLETE:
+            run.state = M.MISSION_STATE_NOT_STARTED
+        return True
+
+    def _mission_control(self) -> Control:
+        run = self.mission
+        while True:
+            if run.current >= len(run.items):
+                run.current = max(len(run.items) - 1, 0)
+                run.state = M.MISSION_STATE_COMPLETE
+                self.text("Mission finished, loitering", M.MAV_SEVERITY_INFO)
+                self._enter(FlightMode.AUTO_LOITER)
+                return self._hold_control()
+            it = run.items[run.current]
+            cmd = it.command
+            if cmd == M.MAV_CMD_DO_CHANGE_SPEED:
+                if it.param2 > 0 and math.isfinite(it.param2):
+                    run.speed = it.param2
+                self._item_done()
+                continue
+            if cmd == M.MAV_CMD_DO_JUMP:
+                target, repeat = int(it.param1), int(it.param2)
+                done = run.jumps_done.get(it.seq, 0)
+                if repeat < 0 or done < repeat:
+                    run.jumps_done[it.seq] = done + 1
+                    run.current = target
+                    run.item_started = None
+                    self.events.append(Event("current"))
+                else:
+                    self._item_done()
+                continue
+            if cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                self._item_done()
+                self._enter(FlightMode.AUTO_RTL)
+                return self._rtl_control()
+            if cmd not in (
+                M.MAV_CMD_NAV_WAYPOINT,
+                M.MAV_CMD_NAV_TAKEOFF,
+                M.MAV_CMD_NAV_LAND,
+                M.MAV_CMD_NAV_LOITER_TIME,
+                M.MAV_CMD_NAV_LOITER_UNLIM,
+            ):
+                self._item_done()  # accepted but without effect here (camera, gimbal, ...)
+                continue
+            return self._nav_item_control(it)
+
+    def _item_done(self) -> None:
+        run = self.mission
+        self.events.append(Event("reached", seq=run.current))
+        run.current += 1
+        run.item_started = None
+        if run.current < len(run.items):
+            self.events.append(Event("current"))
+
+    def _nav_item_control(self, it: MissionItem) -> Control:
+        run = self.mission
+        target = self.item_position(it)
+        cruise = run.speed if run.speed is not None else self.p("MPC_XY_CRUISE")
+        cmd = it.command
+        if cmd == M.MAV_CMD_NAV_LAND:
+            if (
+                math.hypot(target[0] - self.pos[0], target[1] - self.pos[1]) > self.p("NAV_ACC_RAD")
+                and self.in_air
+            ):
+                return self._goto_control((target[0], target[1], self.pos[2]), cruise)
+            if not self.in_air and self.has_flown:
+                if run.item_started is None:
+                    run.item_started = self.now
+                    self.events.append(Event("reached", seq=run.current))
+                    run.state = M.MISSION_STATE_COMPLETE
+                return self._idle_control()
+            return self._land_control((target[0], target[1]))
+        if cmd == M.MAV_CMD_NAV_TAKEOFF or not self.in_air:
+            # PX4 climbs vertically first when a mission starts on the ground.
+            if not self.armed:
+                return self._idle_control()
+            z = (
+                target[2]
+                if cmd == M.MAV_CMD_NAV_TAKEOFF
+                else min(target[2], self.pos[2] - self.p("MIS_TAKEOFF_ALT"))
+            )
+            if abs(self.pos[2] - z) < ALT_ACCEPT_M and self.in_air:
+                if cmd == M.MAV_CMD_NAV_TAKEOFF:
+                    self._item_done()
+                return self._goto_control((self.pos[0], self.pos[1], z), cruise)
+            return self._goto_control(
+                (self.pos[0], self.pos[1], z), cruise, up=self.p("MPC_TKO_SPEED")
+            )
+        radius = (
+            it.param2 if cmd == M.MAV_CMD_NAV_WAYPOINT and it.param2 > 0 else self.p("NAV_ACC_RAD")
+        )
+        dh = math.hypot(target[0] - self.pos[0], target[1] - self.pos[1])
+        dz = abs(target[2] - self.pos[2])
+        if run.item_started is None and dh <= radius and dz <= max(ALT_ACCEPT_M, 0.0):
+            run.item_started = self.now
+        if run.item_started is not None:
+            if cmd == M.MAV_CMD_NAV_LOITER_UNLIM:
+                return self._goto_control(target, cruise)
+            wait = it.param1 if cmd in (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_TIME) else 0
+            wait = wait if math.isfinite(wait) and wait > 0 else 0.0
+            if self.now - run.item_started >= wait:
+                self._item_done()
+                return self._mission_control()
+        return self._goto_control(target, cruise)
+
+    # ------------------------------------------------------------- setpoints
+    def on_setpoint(self, sp: Setpoint) -> bool:
+        """Take a valid setpoint; True if it asks for more than the velocity limits (clamped)."""
+        if self.now - self.sp_time > 1.0 / STREAM_MIN_RATE_HZ:
+            self.sp_stream_start = self.now
+        self.sp_time = self.now
+        self.setpoint = sp
+        vx, vy, vz = (v if v is not None else 0.0 for v in sp.vel)
+        return (
+            math.hypot(vx, vy) > self.p("MPC_XY_VEL_MAX") + 1e-9
+            or vz < -self.p("MPC_Z_VEL_MAX_UP") - 1e-9
+            or vz > self.p("MPC_Z_VEL_MAX_DN") + 1e-9
+        )
+
+    def _offboard_control(self) -> Control:
+        sp = self.setpoint
+        if sp is None:
+            return self._hold_control()
+        mask = [0.0, 0.0, 0.0]
+        tgt = list(self.pos)
+        ff = [0.0, 0.0, 0.0]
+        for a in range(3):
+            if sp.pos[a] is not None:
+                mask[a] = 1.0
+                tgt[a] = sp.pos[a]  # type: ignore[assignment]
+            if sp.vel[a] is not None:
+                ff[a] = sp.vel[a]  # type: ignore[assignment]
+        if mask[2] and tgt[2] > 0.0:
+            tgt[2] = 0.0
+        hmax, up, dn = (
+            self.p("MPC_XY_VEL_MAX"),
+            self.p("MPC_Z_VEL_MAX_UP"),
+            self.p("MPC_Z_VEL_MAX_DN"),
+        )
+        h = math.hypot(ff[0], ff[1])
+        self.clamped = h > hmax + 1e-9 or ff[2] < -up - 1e-9 or ff[2] > dn + 1e-9
+        if h > hmax:
+            ff[0] *= hmax / h
+            ff[1] *= hmax / h
+        ff[2] = min(max(ff[2], -up), dn)
+        return (
+            mask[0],
+            mask[1],
+            mask[2],
+            tgt[0],
+            tgt[1],
+            tgt[2],
+            ff[0],
+            ff[1],
+            ff[2],
+            hmax,
+            up,
+            dn,
+        )
+
+    # ------------------------------------------------------------ controls
+    def _idle_control(self) -> Control:
+        return (0.0, 0.0, 0.0, *self.pos, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # type: ignore[return-value]
+
+    def _goto_control(
+        self, target: Vec3, hspeed: float | None = None, up: float | None = None
+    ) -> Control:
+        hmax = self.p("MPC_XY_VEL_MAX")
+        hcap = min(hspeed, hmax) if hspeed is not None else hmax
+        upc = min(up, self.p("MPC_Z_VEL_MAX_UP")) if up is not None else self.p("MPC_Z_VEL_MAX_UP")
+        return (
+            1.0,
+            1.0,
+            1.0,
+            target[0],
+            target[1],
+            min(target[2], 0.0),
+            0.0,
+            0.0,
+            0.0,
+            hcap,
+            upc,
+            self.p("MPC_Z_VEL_MAX_DN"),
+        )
+
+    def _hold_control(self) -> Control:
+        if not self.in_air:
+            return self._idle_control()
+        return self._goto_control(self.hold, self.hold_speed if self.hold_speed else None)
+
+    def _land_control(self, xy: tuple[float, float]) -> Control:
+        h = self.height_m
+        down = (
+            self.p("MPC_Z_VEL_MAX_DN") if h > self.p("MPC_LAND_ALT2") else self.p("MPC_LAND_SPEED")
+        )
+        return (
+            1.0,
+            1.0,
+            0.0,
+            xy[0],
+            xy[1],
+            0.0,
+            0.0,
+            0.0,
+            down,
+            self.p("MPC_XY_CRUISE"),
+            self.p("MPC_Z_VEL_MAX_UP"),
+            down,
+        )
+
+    def _rtl_control(self) -> Control:
+        home = self.home
+        rtl_z = min(home[2] - self.p("RTL_RETURN_ALT"), -IN_AIR_HEIGHT_M)
+        cruise = self.mission.speed if self.mission.speed is not None else self.p("MPC_XY_CRUISE")
+        if not self.in_air and self.rtl_phase != "land":
+            return self._idle_control()
+        dh = math.hypot(home[0] - self.pos[0], home[1] - self.pos[1])
+        if self.rtl_phase == "climb":
+            if self.pos[2] <= rtl_z + ALT_ACCEPT_M or dh < self.p("NAV_ACC_RAD"):
+                self.rtl_phase = "return"
+                self._return_z = (
+                    min(self.pos[2], rtl_z) if dh >= self.p("NAV_ACC_RAD") else self.pos[2]
+                )
+            else:
+                return self._goto_control((self.pos[0], self.pos[1], rtl_z), cruise)
+        if self.rtl_phase == "return":
+            z = self._return_z
+            if dh <= self.p("NAV_ACC_RAD") and math.hypot(*self.vel[:2]) < 1.0:
+                self.rtl_phase = "delay"
+                delay = self.p("RTL_LAND_DELAY")
+                self.rtl_delay_until = self.now + delay if delay >= 0 else math.inf
+            else:
+                return self._goto_control((home[0], home[1], z), cruise)
+        if self.rtl_phase == "delay":
+            if self.rtl_delay_until is not None and self.now < self.rtl_delay_until:
+                return self._goto_control((home[0], home[1], self.pos[2]), cruise)
+            self.rtl_phase = "land"
+        if not self.in_air:
+            return self._idle_control()
+        return self._land_control((home[0], home[1]))
+
+    def _takeoff_control(self) -> Control:
+        if not self.armed:
+            return self._idle_control()
+        z = self.takeoff_z if self.takeoff_z is not None else self.hold[2]
+        if abs(self.pos[2] - z) < 0.1 and self.in_air:
+            self._enter(FlightMode.AUTO_LOITER)
+            self.hold = (self.pos[0], self.pos[1], z)
+            return self._hold_control()
+        return self._goto_control((self.hold[0], self.hold[1], z), None, up=self.p("MPC_TKO_SPEED"))
+
+    # ---------------------------------------------------------- per tick
+    def _failsafe(self) -> None:
+        if self.mode is FlightMode.OFFBOARD and not self.stream_alive():
+            self.failsafe_reason = "offboard"
+            if self.armed and self.in_air:
+                delay = self.p("COM_FAIL_ACT_T")
+                self.failsafe_until = self.now + delay
+                self.text(
+                    f"Failsafe: offboard setpoints lost, hold then action in {delay:g} s",
+                    M.MAV_SEVERITY_CRITICAL,
+                )
+            else:
+                self.text("Failsafe: offboard setpoints lost, holding", M.MAV_SEVERITY_WARNING)
+            self._enter(FlightMode.AUTO_LOITER)
+            return
+        if self.failsafe_until is None:
+            return
+        if self.stream_alive() and self.failsafe_reason == "offboard":
+            self.failsafe_until = None
+            self.text("Offboard setpoints back, resuming offboard", M.MAV_SEVERITY_INFO)
+            self._enter(FlightMode.OFFBOARD)
+            return
+        if self.now >= self.failsafe_until:
+            self.failsafe_until = None
+            act = int(self.p("COM_OBL_RC_ACT"))
+            if act == 3:
+                self.text("Failsafe action: Return", M.MAV_SEVERITY_CRITICAL)
+                self._enter(FlightMode.AUTO_RTL)
+            elif act in (4, 6, 7):
+                self.text("Failsafe action: Land", M.MAV_SEVERITY_CRITICAL)
+                self._enter(FlightMode.AUTO_LAND)
+            else:
+                self.text("Failsafe action: Hold", M.MAV_SEVERITY_CRITICAL)
+
+    def observe(
+        self, now: float, pos: Vec3, vel: Vec3, battery_wh: float, power_w: float, dt: float
+    ) -> None:
+        """Take the vehicle state after a physics step (land detector included)."""
+        self.now = now
+        if dt > 0:
+            self.acc = (
+                (vel[0] - self.vel[0]) / dt,
+                (vel[1] - self.vel[1]) / dt,
+                (vel[2] - self.vel[2]) / dt,
+            )
+        self.pos, self.vel, self.battery_wh, self.power_w = pos, vel, battery_wh, power_w
+        height = -pos[2]
+        if not self.in_air and height > IN_AIR_HEIGHT_M:
+            self.in_air = True
+            self.has_flown = True
+        elif (
+            self.in_air
+            and height < ON_GROUND_HEIGHT_M
+            and self.control[8] >= 0.0
+            and (self.control[2] == 0.0 or self.control[5] >= -ON_GROUND_HEIGHT_M)
+        ):
+            self.in_air = False
+            self.landed_since = now
+        self._yaw_dt = dt
+
+    def decide(self) -> Control:
+        """Failsafes, auto-disarm and the control target for the next physics step."""
+        now = self.now
+        self._failsafe()
+        if self.armed and not self.in_air:
+            if self.has_flown:
+                t = self.p("COM_DISARM_LAND")
+                if t >= 0 and now - self.landed_since >= t:
+                    self.disarm(False, "landed")
+            else:
+                t = self.p("COM_DISARM_PRFLT")
+                if t >= 0 and now - self.armed_since >= t and not self._climb_commanded():
+                    self.disarm(False, "no takeoff")
+        self.control = self._compute_control()
+        self._update_yaw(self._yaw_dt)
+        return self.control
+
+    def _climb_commanded(self) -> bool:
+        c = self.control
+        return c[8] < 0.0 or (c[2] == 1.0 and c[5] < self.pos[2] - 0.05)
+
+    def _compute_control(self) -> Control:
+        self.clamped = False
+        if not self.armed:
+            if self.in_air:  # disarmed in the air: motors off, it comes down
+                return (
+                    0.0,
+                    0.0,
+                    0.0,
+                    *self.pos,
+                    0.0,
+                    0.0,
+                    self.p("MPC_Z_VEL_MAX_DN"),
+                    0.0,
+                    0.0,
+                    self.p("MPC_Z_VEL_MAX_DN"),
+                )  # type: ignore[return-value]
+            return self._idle_control()
+        m = self.mode
+        if m is FlightMode.OFFBOARD:
+            return self._offboard_control()
+        if m is FlightMode.AUTO_TAKEOFF:
+            return self._takeoff_control()
+        if m is FlightMode.AUTO_LAND:
+            if not self.in_air:
+                return self._idle_control()
+            xy = self.land_xy or (self.pos[0], self.pos[1])
+            return self._land_control(xy)
+        if m is FlightMode.AUTO_RTL:
+            return self._rtl_control()
+        if m is FlightMode.AUTO_MISSION:
+            return self._mission_control()
+        return self._hold_control()
+
+    def _update_yaw(self, dt: float) -> None:
+        max_rate = math.radians(self.p("MPC_YAWRAUTO_MAX"))
+        want: float | None = None
+        rate: float | None = None
+        if self.mode is FlightMode.OFFBOARD and self.setpoint is not None:
+            want, rate = self.setpoint.yaw, self.setpoint.yaw_rate
+        elif self.in_air and self.mode in (
+            FlightMode.AUTO_MISSION,
+            FlightMode.AUTO_RTL,
+            FlightMode.AUTO_LOITER,
+        ):
+            c = self.control
+            dn, de = c[3] - self.pos[0], c[4] - self.pos[1]
+            if c[0] and math.hypot(dn, de) > 2.0:
+                want = math.atan2(de, dn)
+        if want is not None and math.isfinite(want):
+            err = wrap_pi(want - self.yaw)
+            step = max(-max_rate * dt, min(max_rate * dt, err))
+            self.yaw_rate = step / dt if dt > 0 else 0.0
+        elif rate is not None and math.isfinite(rate):
+            self.yaw_rate = max(-max_rate, min(max_rate, rate))
+            step = self.yaw_rate * dt
+        else:
+            self.yaw_rate = 0.0
+            step = 0.0
+        if self.armed and (self.in_air or self.mode is FlightMode.OFFBOARD):
+            self.yaw = wrap_pi(self.yaw + step)
+        else:
+            self.yaw_rate = 0.0

@@ -1,0 +1,153 @@
+"""One MAVLink 2 link of a vehicle over UDP: a bound socket, encoding, parsing, peers, signing.
+
+The link sends to its default peer (PX4 convention: 127.0.0.1:14540+k for the
+API link, 127.0.0.1:14550 for the GCS link) and to whoever has talked to it
+recently, so clients connecting with udpin on the default port and clients
+connecting with udpout to the vehicle's own port both work.
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mav
+
+from sitl.mavlink.signing import SignatureVerifier, timestamp_now
+from sitl.mavlink.tlog import TlogWriter
+
+Addr = tuple[str, int]
+MAX_PEERS = 8
+MAX_DATAGRAMS_PER_POLL = 512
+RCVBUF_BYTES = 1 << 20
+
+
+class LinkError(OSError):
+    """The link cannot be opened (e.g. the port is in use)."""
+
+
+@dataclass
+class LinkStats:
+    received: int = 0
+    sent: int = 0
+    parse_errors: int = 0
+    send_errors: int = 0
+
+
+class Link:
+    def __init__(
+        self,
+        name: str,
+        bind: Addr,
+        default_peer: Addr,
+        sysid: int,
+        compid: int,
+        key: bytes | None = None,
+        tlog: TlogWriter | None = None,
+        wall: Callable[[], float] = time.time,
+        tlog_outgoing: bool = True,
+    ) -> None:
+        self.name = name
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+        except OSError:
+            pass
+        try:
+            self.sock.bind(bind)
+        except OSError as exc:
+            self.sock.close()
+            raise LinkError(
+                f"cannot bind the {name} link to {bind[0]}:{bind[1]}: {exc.strerror or exc}"
+            ) from exc
+        self.sock.setblocking(False)
+        self.local: Addr = self.sock.getsockname()
+        self.default_peer = default_peer
+        self.peers: dict[Addr, float] = {}
+        self.tx = mav.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.rx = mav.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.rx.robust_parsing = True
+        self._wall = wall
+        self.verifier: SignatureVerifier | None = None
+        if key is not None:
+            self.tx.signing.secret_key = key
+            self.tx.signing.sign_outgoing = True
+            self.tx.signing.link_id = 0
+            self.tx.signing.timestamp = timestamp_now(wall)
+            self.verifier = SignatureVerifier(key, wall)
+        self.tlog = tlog
+        self.tlog_outgoing = tlog_outgoing
+        self.stats = LinkStats()
+        self.now = 0.0
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def send(self, msg: mav.MAVLink_message) -> None:
+        tx = self.tx
+        if tx.signing.sign_outgoing:
+            tx.signing.timestamp = max(tx.signing.timestamp, timestamp_now(self._wall))
+        buf = msg.pack(tx)
+        tx.seq = (tx.seq + 1) % 256
+        self.stats.sent += 1
+        if self.tlog is not None and self.tlog_outgoing:
+            self.tlog.write(self.now, buf)
+        self._sendto(buf, self.default_peer)
+        for peer in self.peers:
+            if peer != self.default_peer:
+                self._sendto(buf, peer)
+
+    def _sendto(self, buf: bytes, peer: Addr) -> None:
+        try:
+            self.sock.sendto(buf, peer)
+        except OSError:
+            # ICMP port unreachable from an earlier datagram, buffer full, ...: UDP is lossy.
+            self.stats.send_errors += 1
+
+    def receive(self, now: float) -> list[tuple[mav.MAVLink_message, Addr]]:
+        """Every message waiting on the socket (bounded per call, so a flood cannot starve us)."""
+        self.now = now
+        out: list[tuple[mav.MAVLink_message, Addr]] = []
+        for _ in range(MAX_DATAGRAMS_PER_POLL):
+            try:
+                data, addr = self.sock.recvfrom(4096)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                continue  # ConnectionRefused from an ICMP error: not ours to care about
+            try:
+                msgs = self.rx.parse_buffer(data) or []
+            except Exception:  # pymavlink raises assorted errors on hostile input
+                self.stats.parse_errors += 1
+                self.rx = self._fresh_parser()
+                continue
+            for m in msgs:
+                if m.get_type() == "BAD_DATA" or m.get_msgId() < 0:
+                    self.stats.parse_errors += 1
+                    continue
+                out.append((m, addr))
+            if msgs:
+                self._remember(addr, now)
+        self.stats.received += len(out)
+        if self.tlog is not None:
+            for m, _ in out:
+                self.tlog.write(now, bytes(m.get_msgbuf()))
+        return out
+
+    def _fresh_parser(self) -> mav.MAVLink:
+        rx = mav.MAVLink(None, srcSystem=self.tx.srcSystem, srcComponent=self.tx.srcComponent)
+        rx.robust_parsing = True
+        return rx
+
+    def _remember(self, addr: Addr, now: float) -> None:
+        if addr == self.default_peer:
+            return
+        self.peers[addr] = now
+        if len(self.peers) > MAX_PEERS:
+            oldest = min(self.peers, key=self.peers.__getitem__)
+            del self.peers[oldest]
+
+    def close(self) -> None:
+        self.sock.close()

@@ -1,0 +1,341 @@
+"""Mission storage and the mission micro-protocol (upload, download, clear), vehicle side.
+
+Items are kept as MISSION_ITEM_INT fields. A new plan replaces the old one only
+once every item has arrived and validated (MISSION_ACK ACCEPTED); anything
+else leaves the stored plan untouched.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from pymavlink.dialects.v20 import common as mav
+
+M = mav
+
+NAV_WITH_POSITION = frozenset(
+    {
+        M.MAV_CMD_NAV_WAYPOINT,
+        M.MAV_CMD_NAV_LOITER_UNLIM,
+        M.MAV_CMD_NAV_LOITER_TIME,
+        M.MAV_CMD_NAV_LAND,
+        M.MAV_CMD_NAV_TAKEOFF,
+    }
+)
+FLOWN = NAV_WITH_POSITION | {
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    M.MAV_CMD_DO_JUMP,
+    M.MAV_CMD_DO_CHANGE_SPEED,
+}
+# Accepted in a plan so that ordinary GCS plans upload, but without effect in the SITL.
+IGNORED = frozenset(
+    {
+        M.MAV_CMD_DO_MOUNT_CONTROL,
+        M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+        M.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
+        M.MAV_CMD_IMAGE_START_CAPTURE,
+        M.MAV_CMD_IMAGE_STOP_CAPTURE,
+        M.MAV_CMD_VIDEO_START_CAPTURE,
+        M.MAV_CMD_VIDEO_STOP_CAPTURE,
+        M.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
+        M.MAV_CMD_SET_CAMERA_MODE,
+        M.MAV_CMD_CONDITION_DELAY,
+        M.MAV_CMD_DO_SET_ROI_LOCATION,
+        M.MAV_CMD_DO_SET_ROI_NONE,
+    }
+)
+GLOBAL_ITEM_FRAMES = frozenset(
+    {
+        M.MAV_FRAME_GLOBAL,
+        M.MAV_FRAME_GLOBAL_INT,
+        M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        M.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+        M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+    }
+)
+MISSION_TYPES = (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY)
+ITEM_TIMEOUT_S = 1.5
+ITEM_RETRIES = 5
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+    mission_type: int = 0
+
+    @property
+    def lat_deg(self) -> float:
+        return self.x / 1e7
+
+    @property
+    def lon_deg(self) -> float:
+        return self.y / 1e7
+
+    @classmethod
+    def from_msg(cls, msg: mav.MAVLink_message) -> MissionItem:
+        """From MISSION_ITEM_INT or the legacy float MISSION_ITEM."""
+        if msg.get_type() == "MISSION_ITEM":
+
+            def to_int(v: float) -> int:
+                return round(v * 1e7) if math.isfinite(v) else 0x7FFFFFFF
+
+            x, y = to_int(msg.x), to_int(msg.y)
+        else:
+            x, y = int(msg.x), int(msg.y)
+        return cls(
+            int(msg.seq),
+            int(msg.frame),
+            int(msg.command),
+            int(msg.current),
+            int(msg.autocontinue),
+            msg.param1,
+            msg.param2,
+            msg.param3,
+            msg.param4,
+            x,
+            y,
+            float(msg.z),
+            int(getattr(msg, "mission_type", 0)),
+        )
+
+
+def validate_item(item: MissionItem) -> int:
+    """MAV_MISSION_RESULT for one mission item (MAV_MISSION_ACCEPTED if fine)."""
+    if item.mission_type != M.MAV_MISSION_TYPE_MISSION:
+        return M.MAV_MISSION_ACCEPTED
+    cmd = item.command
+    if cmd not in FLOWN and cmd not in IGNORED:
+        return M.MAV_MISSION_UNSUPPORTED
+    if cmd in NAV_WITH_POSITION:
+        if item.frame not in GLOBAL_ITEM_FRAMES:
+            return M.MAV_MISSION_UNSUPPORTED_FRAME
+        needs_latlon = cmd in (
+            M.MAV_CMD_NAV_WAYPOINT,
+            M.MAV_CMD_NAV_LOITER_TIME,
+            M.MAV_CMD_NAV_LOITER_UNLIM,
+        )
+        if needs_latlon and (item.x == 0x7FFFFFFF or not -90e7 <= item.x <= 90e7):
+            return M.MAV_MISSION_INVALID_PARAM5_X
+        if needs_latlon and (item.y == 0x7FFFFFFF or not -180e7 <= item.y <= 180e7):
+            return M.MAV_MISSION_INVALID_PARAM6_Y
+        if cmd != M.MAV_CMD_NAV_LAND and not math.isfinite(item.z):
+            return M.MAV_MISSION_INVALID_PARAM7
+    if cmd == M.MAV_CMD_NAV_LOITER_TIME and not (math.isfinite(item.param1) and item.param1 >= 0):
+        return M.MAV_MISSION_INVALID_PARAM1
+    if cmd == M.MAV_CMD_DO_JUMP and not (math.isfinite(item.param1) and item.param1 >= 0):
+        return M.MAV_MISSION_INVALID_PARAM1
+    return M.MAV_MISSION_ACCEPTED
+
+
+def validate_plan(items: list[MissionItem]) -> int:
+    for it in items:
+        r = validate_item(it)
+        if r != M.MAV_MISSION_ACCEPTED:
+            return r
+    for it in items:
+        if it.command == M.MAV_CMD_DO_JUMP and int(it.param1) >= len(items):
+            return M.MAV_MISSION_INVALID_PARAM1
+    return M.MAV_MISSION_ACCEPTED
+
+
+def item_int_msg(
+    item: MissionItem, target_system: int, target_component: int, current_seq: int
+) -> mav.MAVLink_mission_item_int_message:
+    return mav.MAVLink_mission_item_int_message(
+        target_system,
+        target_component,
+        item.seq,
+        item.frame,
+        item.command,
+        1 if item.seq == current_seq else 0,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x,
+        item.y,
+        item.z,
+        item.mission_type,
+    )
+
+
+def item_float_msg(
+    item: MissionItem, target_system: int, target_component: int, current_seq: int
+) -> mav.MAVLink_mission_item_message:
+    return mav.MAVLink_mission_item_message(
+        target_system,
+        target_component,
+        item.seq,
+        item.frame,
+        item.command,
+        1 if item.seq == current_seq else 0,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x / 1e7,
+        item.y / 1e7,
+        item.z,
+        item.mission_type,
+    )
+
+
+Send = Callable[[mav.MAVLink_message], None]
+
+
+@dataclass
+class _Upload:
+    mission_type: int
+    count: int
+    peer: tuple[int, int]
+    use_int: bool
+    items: list[MissionItem]
+    deadline: float
+    retries: int = 0
+
+
+class MissionProtocol:
+    """Vehicle side of the mission protocol for every mission_type.
+
+    `on_plan(mission_type, items)` is called when a new plan is accepted
+    (including an empty one after a clear).
+    """
+
+    def __init__(self, on_plan: Callable[[int, list[MissionItem]], None]) -> None:
+        self.plans: dict[int, list[MissionItem]] = {t: [] for t in MISSION_TYPES}
+        self._upload: _Upload | None = None
+        self._on_plan = on_plan
+        self.current_seq = 0
+
+    # ------------------------------------------------------------------ upload
+    def _request(self, up: _Upload, send: Send) -> None:
+        seq = len(up.items)
+        ts, tc = up.peer
+        if up.use_int:
+            send(mav.MAVLink_mission_request_int_message(ts, tc, seq, up.mission_type))
+        else:
+            send(mav.MAVLink_mission_request_message(ts, tc, seq, up.mission_type))
+
+    def _ack(self, send: Send, peer: tuple[int, int], result: int, mission_type: int) -> None:
+        send(mav.MAVLink_mission_ack_message(peer[0], peer[1], result, mission_type))
+
+    def on_count(self, msg: mav.MAVLink_message, now: float, send: Send) -> None:
+        mtype = int(getattr(msg, "mission_type", 0))
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        if mtype not in MISSION_TYPES:
+            self._ack(send, peer, M.MAV_MISSION_UNSUPPORTED, mtype)
+            return
+        if msg.count == 0:
+            self._upload = None
+            self._accept(mtype, [])
+            self._ack(send, peer, M.MAV_MISSION_ACCEPTED, mtype)
+            return
+        if msg.count > 10_000:
+            self._ack(send, peer, M.MAV_MISSION_NO_SPACE, mtype)
+            return
+        self._upload = _Upload(mtype, int(msg.count), peer, True, [], now + ITEM_TIMEOUT_S)
+        self._request(self._upload, send)
+
+    def on_item(self, msg: mav.MAVLink_message, now: float, send: Send) -> None:
+        up = self._upload
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = int(getattr(msg, "mission_type", 0))
+        if up is None or mtype != up.mission_type:
+            # Not expected: PX4 answers with an error so the sender stops.
+            self._ack(send, peer, M.MAV_MISSION_DENIED, mtype)
+            return
+        expected = len(up.items)
+        if msg.seq != expected:
+            if msg.seq < expected:
+                return  # a retransmit of an item we already hold
+            self._request(up, send)
+            return
+        up.items.append(MissionItem.from_msg(msg))
+        up.deadline = now + ITEM_TIMEOUT_S
+        up.retries = 0
+        if len(up.items) < up.count:
+            self._request(up, send)
+            return
+        self._upload = None
+        result = validate_plan(up.items)
+        if result == M.MAV_MISSION_ACCEPTED:
+            self._accept(up.mission_type, up.items)
+        self._ack(send, up.peer, result, up.mission_type)
+
+    def _accept(self, mtype: int, items: list[MissionItem]) -> None:
+        items = [replace(it, current=0) for it in items]
+        self.plans[mtype] = items
+        self._on_plan(mtype, items)
+
+    def on_clear(self, msg: mav.MAVLink_message, send: Send) -> None:
+        mtype = int(getattr(msg, "mission_type", 0))
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        if mtype == M.MAV_MISSION_TYPE_ALL:
+            for t in MISSION_TYPES:
+                self._accept(t, [])
+        elif mtype in MISSION_TYPES:
+            self._accept(mtype, [])
+        else:
+            self._ack(send, peer, M.MAV_MISSION_UNSUPPORTED, mtype)
+            return
+        self._upload = None
+        self._ack(send, peer, M.MAV_MISSION_ACCEPTED, mtype)
+
+    def on_ack(self, msg: mav.MAVLink_message) -> None:
+        """A GCS cancelling its own upload."""
+        if self._upload is not None and msg.type != M.MAV_MISSION_ACCEPTED:
+            self._upload = None
+
+    def tick(self, now: float, send: Send) -> None:
+        up = self._upload
+        if up is None or now < up.deadline:
+            return
+        if up.retries >= ITEM_RETRIES:
+            self._upload = None
+            self._ack(send, up.peer, M.MAV_MISSION_OPERATION_CANCELLED, up.mission_type)
+            return
+        up.retries += 1
+        up.deadline = now + ITEM_TIMEOUT_S
+        self._request(up, send)
+
+    @property
+    def uploading(self) -> bool:
+        return self._upload is not None
+
+    # ---------------------------------------------------------------- download
+    def on_request_list(self, msg: mav.MAVLink_message, send: Send) -> None:
+        mtype = int(getattr(msg, "mission_type", 0))
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        if mtype not in MISSION_TYPES:
+            self._ack(send, peer, M.MAV_MISSION_UNSUPPORTED, mtype)
+            return
+        send(mav.MAVLink_mission_count_message(peer[0], peer[1], len(self.plans[mtype]), mtype))
+
+    def on_request(self, msg: mav.MAVLink_message, send: Send) -> None:
+        mtype = int(getattr(msg, "mission_type", 0))
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        items = self.plans.get(mtype)
+        if items is None or not 0 <= msg.seq < len(items):
+            self._ack(send, peer, M.MAV_MISSION_INVALID_SEQUENCE, mtype)
+            return
+        cur = self.current_seq if mtype == M.MAV_MISSION_TYPE_MISSION else -1
+        if msg.get_type() == "MISSION_REQUEST_INT":
+            send(item_int_msg(items[msg.seq], peer[0], peer[1], cur))
+        else:
+            send(item_float_msg(items[msg.seq], peer[0], peer[1], cur))

@@ -1,0 +1,224 @@
+"""`uasnet sitl serve SCENARIO`: the scenario's fleet as PX4-flavoured MAVLink vehicles.
+
+Vehicle k (system id 1+k) sends its API link to 127.0.0.1:(api_base_port+k) and
+listens on api_base_port+40+k; its GCS link goes to gcs_port and listens on
+gcs_port+4020+k (the PX4 SITL layout: 14540+k / 14580+k, 14550 / 18570+k).
+With --lockstep, simulated time only moves when a client says so, over a
+small text protocol on the control port (UDP): "step SECONDS" -> "ok T",
+"time" -> "ok T", "quit" -> "bye".
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import socket
+import sys
+import threading
+from pathlib import Path
+from types import FrameType
+
+from scenarios import ScenarioError, load_scenario
+from sitl.clock import ScaledClock
+from sitl.fleet import Fleet, FleetConfig, FleetError
+
+MAX_LOCKSTEP_STEP_S = 3600.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", help="scenario YAML file (or the name of a shipped one)")
+    parser.add_argument(
+        "--speedup",
+        type=float,
+        default=None,
+        help="simulated seconds per wall second (default: the scenario's "
+        "run.speedup); every timeout scales with it",
+    )
+    parser.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="time advances only when told to, on the control port",
+    )
+    parser.add_argument(
+        "--control-port",
+        type=int,
+        default=None,
+        help="UDP port of the lockstep control (default: api_base_port - 1)",
+    )
+    parser.add_argument(
+        "--api-base-port",
+        type=int,
+        default=None,
+        help="vehicle k sends its API link here + k (default: scenario, 14540)",
+    )
+    parser.add_argument(
+        "--gcs-port",
+        type=int,
+        default=None,
+        help="every vehicle sends its GCS link here (default: scenario, 14550)",
+    )
+    parser.add_argument(
+        "--bind", default=None, help="address the vehicles bind to (default: scenario, 127.0.0.1)"
+    )
+    parser.add_argument(
+        "--tlog-dir",
+        default=None,
+        help="folder for one .tlog per vehicle (default: <run.output_dir>/tlogs)",
+    )
+    parser.add_argument("--no-tlog", action="store_true", help="write no telemetry logs")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="stop after this many simulated seconds (default: run until stopped)",
+    )
+
+
+def _error(msg: str) -> int:
+    print(f"error: {msg}", file=sys.stderr, flush=True)
+    return 2
+
+
+def _config(args: argparse.Namespace, scenario) -> FleetConfig:
+    overrides: dict[str, object] = {}
+    if args.api_base_port is not None:
+        overrides["api_base_port"] = args.api_base_port
+    if args.gcs_port is not None:
+        overrides["gcs_port"] = args.gcs_port
+    if args.bind is not None:
+        overrides["bind_address"] = args.bind
+    if not args.no_tlog:
+        overrides["tlog_dir"] = (
+            Path(args.tlog_dir) if args.tlog_dir else (Path(scenario.run.output_dir) / "tlogs")
+        )
+    return FleetConfig.from_scenario(scenario, **overrides)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve the fleet until stopped; 0 on a clean stop, 2 on a user error, 130 if interrupted
+    while starting."""
+    try:
+        return _run(args)
+    except KeyboardInterrupt:
+        print("uasnet sitl: interrupted", file=sys.stderr, flush=True)
+        return 130
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        return _error(str(exc))
+    speedup = args.speedup if args.speedup is not None else scenario.run.speedup
+    if not speedup > 0:
+        return _error(f"--speedup must be > 0, got {speedup}")
+    for name in ("api_base_port", "gcs_port", "control_port"):
+        port = getattr(args, name)
+        if port is not None and not 1 <= port <= 65535:
+            return _error(f"--{name.replace('_', '-')} must be a UDP port (1-65535), got {port}")
+    try:
+        config = _config(args, scenario)
+        fleet = Fleet(scenario, config)
+    except (FleetError, OSError, ValueError) as exc:
+        return _error(str(exc))
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        n = fleet.n
+        api, gcs = config.api_base_port, config.gcs_port
+        print(
+            f"uasnet sitl: {n} vehicle(s) of scenario '{scenario.name}', system ids 1-{n}; "
+            f"API link -> {config.peer_address}:{api}-{api + n - 1}, GCS link -> "
+            f"{config.peer_address}:{gcs}; "
+            + ("lockstep" if args.lockstep else f"speed-up {speedup:g}x")
+            + (f"; tlogs in {config.tlog_dir}" if config.tlog_dir else ""),
+            flush=True,
+        )
+        if args.lockstep:
+            port = args.control_port if args.control_port is not None else api - 1
+            _serve_lockstep(fleet, config.bind_address, port, stop, args.duration)
+        else:
+            clock = ScaledClock(speedup)
+            limit = args.duration
+
+            def should_stop() -> bool:
+                return stop.is_set() or (limit is not None and fleet.t >= limit)
+
+            fleet.run_realtime(clock, should_stop)
+    except OSError as exc:
+        return _error(str(exc))
+    finally:
+        fleet.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    print(f"uasnet sitl: stopped at t = {fleet.t:.2f} s simulated", flush=True)
+    return 0
+
+
+def _serve_lockstep(
+    fleet: Fleet, bind: str, port: int, stop: threading.Event, duration: float | None
+) -> None:
+    ctl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        ctl.bind((bind, port))
+    except OSError as exc:
+        ctl.close()
+        raise OSError(
+            f"cannot bind the lockstep control port {bind}:{port}: {exc.strerror or exc}"
+        ) from exc
+    ctl.settimeout(0.02)
+    print(
+        f"uasnet sitl: lockstep control on udp {bind}:{port} ('step SECONDS', 'time', 'quit')",
+        flush=True,
+    )
+    try:
+        while not stop.is_set() and (duration is None or fleet.t < duration):
+            fleet.poll()
+            try:
+                data, addr = ctl.recvfrom(256)
+            except (TimeoutError, BlockingIOError):
+                continue
+            except OSError:
+                continue
+            reply = _control(fleet, data.decode(errors="replace").strip(), stop)
+            try:
+                ctl.sendto(reply.encode(), addr)
+            except OSError:
+                pass
+    finally:
+        ctl.close()
+
+
+def _control(fleet: Fleet, line: str, stop: threading.Event) -> str:
+    parts = line.split()
+    if not parts:
+        return "error empty command"
+    if parts[0] == "time":
+        return f"ok {fleet.t:.6f}"
+    if parts[0] == "quit":
+        stop.set()
+        return "bye"
+    if parts[0] == "step" and len(parts) == 2:
+        try:
+            seconds = float(parts[1])
+        except ValueError:
+            return "error step needs a number of seconds"
+        if not 0 < seconds <= MAX_LOCKSTEP_STEP_S:
+            return f"error step must be in (0, {MAX_LOCKSTEP_STEP_S:g}] seconds"
+        fleet.run_for(seconds)
+        return f"ok {fleet.t:.6f}"
+    return f"error unknown command {parts[0]!r}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="uasnet sitl serve", description=__doc__)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,176 @@
+"""Commands, parameters and missions against the SITL vehicle over loopback UDP."""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot_bridge.commands import CommandClient, CommandStatus
+from autopilot_bridge.errors import CommandError, CommandTimeout, MissionError, ParameterError
+from autopilot_bridge.missions import MissionItem
+from autopilot_bridge.modes import Px4Mode
+from autopilot_bridge.params import read_param
+
+from .conftest import LockstepSim, RealtimeSim
+
+pytestmark = pytest.mark.timeout(60)
+M = mavlink
+
+
+def test_arm_takeoff_hold_land(sim: LockstepSim) -> None:
+    v = sim.connect()
+    assert v.arm().accepted and sim.ap.armed
+    assert v.takeoff(8.0).accepted
+    assert v.wait_until(lambda: v.state.in_air and v.state.mode is Px4Mode.AUTO_LOITER, 30)
+    assert abs(sim.ap.height_m - 8.0) < 0.3
+    v.conn.spin_for(1.1)  # EXTENDED_SYS_STATE comes at 1 Hz
+    assert v.state.armed and v.state.landed_state_name == "IN_AIR"
+    assert v.land().accepted
+    assert v.wait_until(lambda: not v.state.armed, 40)  # PX4: disarm after touchdown
+    assert v.state.landed_state_name == "ON_GROUND"
+
+
+def test_denied_and_unsupported_commands_raise_clear_errors(sim: LockstepSim) -> None:
+    v = sim.connect()
+    with pytest.raises(CommandError, match=r"DO_SET_MODE \(176\): MAV_RESULT_DENIED") as exc:
+        v.set_mode(Px4Mode.MANUAL)  # no RC in the SITL
+    assert exc.value.result == M.MAV_RESULT_DENIED
+    with pytest.raises(CommandError, match="does not know this command"):
+        v.command(M.MAV_CMD_DO_SET_SERVO, 1, 1500)
+    with pytest.raises(CommandError, match="TEMPORARILY_REJECTED"):
+        v.set_mode(Px4Mode.OFFBOARD)  # no setpoint stream
+
+
+def test_command_int_reposition(sim: LockstepSim) -> None:
+    v = sim.connect()
+    sim.fly(v, 10.0)
+    home = v.state.home
+    assert home is not None
+    lat = home.lat_deg + math.degrees(30.0 / 6_378_137.0)
+    out = v.commands.int_(
+        M.MAV_CMD_DO_REPOSITION,
+        M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        -1,
+        0,
+        0,
+        math.nan,
+        round(lat * 1e7),
+        round(home.lon_deg * 1e7),
+        10.0,
+    )
+    assert out.accepted
+    assert v.wait_until(lambda: abs(sim.truth_local()[0] - 30.0) < 0.5, 30)
+
+
+def test_lost_command_is_retransmitted_with_confirmation(sim: LockstepSim) -> None:
+    v = sim.connect()
+    ep = sim.fleet.endpoints[0]
+    seen: list[int] = []
+    handle = ep.handle
+
+    def lossy(msg, link, addr):
+        if msg.get_type() == "COMMAND_LONG":
+            seen.append(msg.confirmation)
+            if len(seen) <= 2:
+                return None  # the first two copies are lost
+        return handle(msg, link, addr)
+
+    ep.handle = lossy
+    out = v.arm()
+    assert out.accepted and out.attempts == 3 and seen == [0, 1, 2]
+
+
+def test_vehicle_that_never_answers_times_out(sim: LockstepSim) -> None:
+    v = sim.connect()
+    ep = sim.fleet.endpoints[0]
+    ep._dispatch["COMMAND_LONG"] = lambda msg: None
+    t0 = sim.fleet.t
+    with pytest.raises(
+        CommandTimeout, match=r"COMPONENT_ARM_DISARM \(400\): no answer .* 4 attempts"
+    ):
+        v.arm()
+    assert 1.9 < sim.fleet.t - t0 < 2.2  # 4 x 0.5 s
+
+
+def test_offboard_switch_in_progress_is_followed_to_the_end(sim: LockstepSim) -> None:
+    """The SITL answers IN_PROGRESS while the stream is young; we wait for the final ACK."""
+    v = sim.connect()
+    session = v.offboard(warmup_s=0.1)
+    session.set_position(0.0, 0.0, -3.0)
+    session.start()
+    assert sim.ap.mode.name == "OFFBOARD" and session.mode_rejections == 0
+    out = session.switch_outcome
+    assert out is not None and out.in_progress_reports == 1 and out.accepted and out.attempts == 1
+
+
+def test_read_parameters_and_limits(sim: LockstepSim) -> None:
+    v = sim.connect()
+    lim = v.velocity_limits()
+    assert (lim.xy_max, lim.up_max, lim.down_max) == (25.0, 3.0, 1.5)
+    assert v.read_param("COM_OBL_RC_ACT") == 3.0  # INT32, bytewise
+    t0 = sim.fleet.t
+    with pytest.raises(ParameterError, match="NO_SUCH_PARAM of system 1: no PARAM_VALUE"):
+        read_param(v.conn, "NO_SUCH_PARAM")
+    assert sim.fleet.t - t0 < 3.0
+
+
+def test_mission_upload_download_clear(sim: LockstepSim) -> None:
+    v = sim.connect()
+    home = v.state.home
+    assert home is not None
+    items = [
+        MissionItem.waypoint(home.lat_deg + 1e-4 * k, home.lon_deg, 10.0 + k) for k in range(4)
+    ]
+    v.missions.upload(items)
+    assert len(sim.ap.mission.items) == 4
+    down = v.missions.download()
+    assert [(it.x, it.y, it.z) for it in down] == [(it.x, it.y, it.z) for it in items]
+    v.missions.clear()
+    assert sim.ap.mission.items == [] and v.missions.download() == []
+
+
+def test_mission_refused_by_the_vehicle(sim: LockstepSim) -> None:
+    v = sim.connect()
+    bad = MissionItem(M.MAV_CMD_NAV_WAYPOINT, frame=M.MAV_FRAME_LOCAL_NED, z=10.0)
+    with pytest.raises(
+        MissionError, match="mission upload: the vehicle answered MAV_MISSION_UNSUPPORTED_FRAME"
+    ):
+        v.missions.upload([bad])
+
+
+def test_mission_to_silent_vehicle_fails_in_bounded_time(sim: LockstepSim) -> None:
+    v = sim.connect()
+    sim.fleet.endpoints[0]._dispatch["MISSION_COUNT"] = lambda msg: None
+    t0 = sim.fleet.t
+    with pytest.raises(MissionError, match="no MISSION_REQUEST_INT for item 0 after 5 retries"):
+        v.missions.upload([MissionItem.waypoint(47.0, 8.0, 10.0)])
+    assert sim.fleet.t - t0 == pytest.approx(9.0, abs=0.1)  # 6 x 1500 ms
+
+
+def test_command_round_trip_in_real_time(realtime_sim: RealtimeSim) -> None:
+    """Real sockets, real time: COMMAND_LONG -> COMMAND_ACK latency (figures printed)."""
+    v = realtime_sim.connect()
+    client = CommandClient(v.conn)
+    times = []
+    for _ in range(40):
+        t0 = time.perf_counter()
+        out = client.send(
+            client.request_long(
+                M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_BATTERY_STATUS, 1e6
+            )
+        )
+        times.append(time.perf_counter() - t0)
+        assert out.status is CommandStatus.DONE and out.accepted and out.attempts == 1
+    med, worst = statistics.median(times), max(times)
+    print(f"command round trip: median {med * 1e3:.2f} ms, max {worst * 1e3:.2f} ms")
+    assert med < 0.05  # measured: median 0.17 ms, max 0.33 ms (loopback, 40 commands)
+
+
+def test_command_int_in_an_unsupported_frame(sim: LockstepSim) -> None:
+    v = sim.connect()
+    with pytest.raises(CommandError, match="COMMAND_UNSUPPORTED_MAV_FRAME: the frame is not"):
+        v.commands.int_(M.MAV_CMD_DO_REPOSITION, M.MAV_FRAME_LOCAL_NED, -1)

@@ -1,0 +1,147 @@
+"""MAVSDK (the registry's `mavsdk` 4.x, native ctypes API) flies the SITL vehicle end to end."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+
+import pytest
+from conftest import RealtimeFleet, make_scenario
+
+mavsdk = pytest.importorskip("mavsdk.asyncio")
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
+from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
+from mavsdk.asyncio.plugins.mission import MissionAsync  # noqa: E402
+from mavsdk.asyncio.plugins.offboard import OffboardAsync  # noqa: E402
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
+from mavsdk.plugins.mission import MissionItem, MissionPlan  # noqa: E402
+from mavsdk.plugins.offboard import PositionNedYaw, VelocityNedYaw  # noqa: E402
+from mavsdk.plugins.telemetry import FlightMode  # noqa: E402
+
+from sitl.geodesy import ned_to_geodetic  # noqa: E402
+
+SPEEDUP = 3.0
+pytestmark = pytest.mark.timeout(150)
+
+
+async def until(pred, wall_timeout_s: float, what: str, period_s: float = 0.05) -> None:
+    t_end = time.monotonic() + wall_timeout_s
+    while True:
+        if await pred():
+            return
+        if time.monotonic() > t_end:
+            raise AssertionError(f"timed out waiting for {what}")
+        await asyncio.sleep(period_s)
+
+
+def mission_item(lat: float, lon: float, alt: float, speed: float) -> MissionItem:
+    return MissionItem(
+        latitude_deg=lat,
+        longitude_deg=lon,
+        relative_altitude_m=alt,
+        speed_m_s=speed,
+        is_fly_through=True,
+        acceptance_radius_m=1.0,
+        vehicle_action=MissionItem.VehicleAction.NONE,
+    )
+
+
+async def fly(rt: RealtimeFleet) -> None:
+    ap = rt.fleet.autopilots[0]
+    s = 1.0 / SPEEDUP  # wall seconds per simulated second
+    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(cfg) as m:
+        await m.add_any_connection(f"udpin://127.0.0.1:{rt.api_port}")
+        system = await m.first_autopilot(timeout_s=10)
+        assert system is not None
+        tel, act = TelemetryAsync(system), ActionAsync(system)
+        off, mis = OffboardAsync(system), MissionAsync(system)
+
+        async def healthy() -> bool:
+            h = await tel.health()
+            return bool(
+                h.is_global_position_ok
+                and h.is_home_position_ok
+                and h.is_armable
+                and h.is_local_position_ok
+                and h.is_gyrometer_calibration_ok
+            )
+
+        await until(healthy, 10, "health")
+        await act.set_takeoff_altitude(10.0)
+        await act.set_return_to_launch_altitude(15.0)
+        home = await tel.home()
+        await act.arm()
+        await act.takeoff()
+
+        async def at_10m() -> bool:
+            p = await tel.position()
+            return (
+                abs(p.relative_altitude_m - 10.0) < 0.5
+                and (await tel.flight_mode()) == FlightMode.HOLD
+            )
+
+        await until(at_10m, 30 * s + 10, "takeoff to 10 m")
+        for _ in range(10):  # holds within 0.5 m
+            assert abs((await tel.position()).relative_altitude_m - 10.0) < 0.5
+            await asyncio.sleep(0.2 * s)
+        assert await tel.in_air()
+
+        # offboard velocity, then position (0.3 m acceptance, as PX4's own test)
+        await off.set_velocity_ned(VelocityNedYaw(2.0, 1.0, 0.0, 0.0))
+        await off.start()
+        assert await off.is_active()
+        await asyncio.sleep(4 * s)
+        v = (await tel.position_velocity_ned()).velocity
+        assert abs(v.north_m_s - 2.0) < 0.2 and abs(v.east_m_s - 1.0) < 0.2
+        target = (15.0, -10.0, -12.0)
+        await off.set_position_ned(PositionNedYaw(*target, 90.0))
+
+        async def at_target() -> bool:
+            p = (await tel.position_velocity_ned()).position
+            return math.dist((p.north_m, p.east_m, p.down_m), target) < 0.3
+
+        await until(at_target, 40 * s + 10, "offboard position")
+        await off.stop()
+        assert ap.mode.name != "OFFBOARD"
+
+        # a 4-waypoint square mission flown to completion
+        o = ap.origin
+        area_home = rt.fleet.scenario.area.home
+        corners = [(0, 0), (25, 0), (25, 25), (0, 25)]
+        items = []
+        for dn, de in corners:
+            lat, lon, _ = ned_to_geodetic(o[0] + dn, o[1] + de, 0.0, area_home)
+            items.append(mission_item(lat, lon, 10.0, 8.0))
+        await mis.upload_mission(MissionPlan(items))
+        await mis.start_mission()
+
+        async def finished() -> bool:
+            return bool(await mis.is_mission_finished())
+
+        await until(finished, 120 * s + 15, "mission finished")
+        prog = await mis.mission_progress()
+        assert prog.total == 4
+
+        # return, land within 2 m of home, disarm
+        await act.return_to_launch()
+
+        async def disarmed() -> bool:
+            return not await tel.armed()
+
+        await until(disarmed, 150 * s + 15, "landed and disarmed")
+        p = await tel.position()
+        dn = math.radians(p.latitude_deg - home.latitude_deg) * 6_378_137.0
+        de = (
+            math.radians(p.longitude_deg - home.longitude_deg)
+            * 6_378_137.0
+            * math.cos(math.radians(home.latitude_deg))
+        )
+        assert math.hypot(dn, de) < 2.0
+        assert not await tel.in_air()
+
+
+def test_mavsdk_takeoff_offboard_mission_rtl(realtime) -> None:
+    rt = realtime(make_scenario(), SPEEDUP)
+    asyncio.run(asyncio.wait_for(fly(rt), 140))

@@ -1,0 +1,261 @@
+"""Mission protocol (upload/download/clear/set current, flown by the vehicle) and parameters."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from conftest import M, Sim
+
+from sitl.geodesy import ned_to_geodetic
+
+pytestmark = pytest.mark.timeout(90)
+
+
+def wp_item(
+    sim: Sim,
+    seq: int,
+    n: float,
+    e: float,
+    alt: float,
+    command: int = 16,
+    p1: float = 0,
+    p2: float = 0,
+    mission_type: int = 0,
+    frame: int = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+) -> tuple:
+    lat, lon, _ = ned_to_geodetic(n, e, 0, sim.scenario.area.home)
+    return (
+        1,
+        1,
+        seq,
+        frame,
+        command,
+        0,
+        1,
+        p1,
+        p2,
+        0,
+        math.nan,
+        round(lat * 1e7),
+        round(lon * 1e7),
+        alt,
+        mission_type,
+    )
+
+
+def do_item(seq: int, command: int, p1: float = 0, p2: float = 0) -> tuple:
+    return (1, 1, seq, M.MAV_FRAME_MISSION, command, 0, 1, p1, p2, 0, 0, 0, 0, 0, 0)
+
+
+def upload(sim: Sim, items: list[tuple], mission_type: int = 0) -> object:
+    sim.mav.mission_count_send(1, 1, len(items), mission_type)
+    while True:
+        m = sim.wait(
+            ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), timeout_s=3.0, step_s=0.01
+        )
+        if m.get_type() == "MISSION_ACK":
+            return m
+        assert m.get_type() == "MISSION_REQUEST_INT"
+        assert m.mission_type == mission_type
+        sim.mav.mission_item_int_send(*items[m.seq])
+
+
+def download(sim: Sim, mission_type: int = 0) -> list:
+    sim.mav.mission_request_list_send(1, 1, mission_type)
+    count = sim.wait("MISSION_COUNT", lambda m: m.mission_type == mission_type).count
+    got = []
+    for seq in range(count):
+        sim.mav.mission_request_int_send(1, 1, seq, mission_type)
+        got.append(sim.wait("MISSION_ITEM_INT", lambda m, s=seq: m.seq == s))
+    sim.mav.mission_ack_send(1, 1, 0, mission_type)
+    return got
+
+
+def square(sim: Sim, side: float = 30.0, alt: float = 10.0) -> list[tuple]:
+    n0, e0 = sim.ap.origin[0], sim.ap.origin[1]
+    pts = [(n0 + side, e0), (n0 + side, e0 + side), (n0, e0 + side), (n0, e0)]
+    return [wp_item(sim, i, n, e, alt) for i, (n, e) in enumerate(pts)]
+
+
+def test_every_mission_type_answers_count_zero(sim: Sim) -> None:
+    for mtype in (0, 1, 2):
+        sim.mav.mission_request_list_send(1, 1, mtype)
+        c = sim.wait("MISSION_COUNT", lambda m, t=mtype: m.mission_type == t)
+        assert c.count == 0
+
+
+def test_upload_download_round_trip(sim: Sim) -> None:
+    items = square(sim)
+    items.insert(2, do_item(2, M.MAV_CMD_DO_CHANGE_SPEED, 1, 8.0))
+    items = [(*it[:2], i, *it[3:]) for i, it in enumerate(items)]
+    ack = upload(sim, items)
+    assert ack.type == M.MAV_MISSION_ACCEPTED
+    got = download(sim)
+    assert len(got) == len(items)
+    for it, g in zip(items, got, strict=True):
+        assert (g.seq, g.frame, g.command, g.x, g.y) == (it[2], it[3], it[4], it[11], it[12])
+        assert abs(g.z - it[13]) < 1e-6
+    mc = sim.wait("MISSION_CURRENT")
+    assert mc.total == len(items) and mc.mission_state == M.MISSION_STATE_NOT_STARTED
+
+
+def test_fence_and_rally_plans_stored(sim: Sim) -> None:
+    items = [wp_item(sim, 0, 10, 10, 0, command=M.MAV_CMD_NAV_RALLY_POINT, mission_type=2)]
+    assert upload(sim, items, 2).type == M.MAV_MISSION_ACCEPTED
+    assert len(download(sim, 2)) == 1
+    assert download(sim, 0) == []
+
+
+def test_bad_plans_refused_old_plan_kept(sim: Sim) -> None:
+    good = square(sim)
+    assert upload(sim, good).type == 0
+    bad_cmd = [wp_item(sim, 0, 5, 5, 10, command=31000)]
+    assert upload(sim, bad_cmd).type == M.MAV_MISSION_UNSUPPORTED
+    bad_frame = [wp_item(sim, 0, 5, 5, 10, frame=M.MAV_FRAME_BODY_FRD)]
+    assert upload(sim, bad_frame).type == M.MAV_MISSION_UNSUPPORTED_FRAME
+    bad_jump = [*good[:3], do_item(3, M.MAV_CMD_DO_JUMP, 99, 1)]
+    assert upload(sim, bad_jump).type == M.MAV_MISSION_INVALID_PARAM1
+    assert len(download(sim)) == 4
+
+
+def test_clear_all(sim: Sim) -> None:
+    upload(sim, square(sim))
+    sim.mav.mission_clear_all_send(1, 1, 0)
+    assert sim.wait("MISSION_ACK").type == 0
+    assert download(sim) == []
+
+
+def test_set_current(sim: Sim) -> None:
+    upload(sim, square(sim))
+    sim.mav.mission_set_current_send(1, 1, 2)
+    mc = sim.wait("MISSION_CURRENT", lambda m: m.seq == 2)
+    assert mc.total == 4
+    assert sim.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 1).result == 0
+    assert sim.wait("MISSION_CURRENT", lambda m: m.seq == 1)
+    assert sim.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 9).result == 2
+
+
+def test_upload_timeout_retries_then_cancels(sim: Sim) -> None:
+    sim.mav.mission_count_send(1, 1, 3, 0)
+    reqs = 0
+    while True:
+        m = sim.wait(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout_s=3.0)
+        if m.get_type() == "MISSION_ACK":
+            break
+        reqs += 1
+    assert reqs == 6 and m.type == M.MAV_MISSION_OPERATION_CANCELLED
+
+
+def test_fly_mission_with_speed_loiter_jump_and_rtl(sim: Sim) -> None:
+    sim.set_param("RTL_RETURN_ALT", 10.0)
+    n0, e0 = sim.ap.origin[0], sim.ap.origin[1]
+    items = [
+        wp_item(sim, 0, n0, e0, 10.0, command=M.MAV_CMD_NAV_TAKEOFF),
+        do_item(1, M.MAV_CMD_DO_CHANGE_SPEED, 1, 8.0),
+        wp_item(sim, 2, n0 + 40, e0, 10.0),
+        wp_item(sim, 3, n0 + 40, e0 + 30, 10.0, command=M.MAV_CMD_NAV_LOITER_TIME, p1=3.0),
+        do_item(4, M.MAV_CMD_DO_JUMP, 2, 1),
+        do_item(5, M.MAV_CMD_NAV_RETURN_TO_LAUNCH),
+    ]
+    assert upload(sim, items).type == 0
+    assert sim.arm().result == 0
+    assert sim.command(M.MAV_CMD_MISSION_START, 0, 0).result == 0
+    assert sim.ap.mode.name == "AUTO_MISSION"
+    sim.wait("MISSION_ITEM_REACHED", lambda m: m.seq == 0, timeout_s=20)
+    sim.until(lambda: sim.ap.mission.speed == 8.0, 5)
+    sim.until(lambda: math.hypot(*sim.ap.vel[:2]) > 7.5, 20)
+    reached = []
+    sim.until(lambda: sim.ap.mode.name == "AUTO_RTL", 120)
+    reached = [m.seq for m in sim.msgs if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached.count(3) == 2  # DO_JUMP repeated the loop once
+    assert 5 in reached
+    sim.until(lambda: not sim.ap.armed, 120)
+    assert math.hypot(sim.ap.pos[0] - n0, sim.ap.pos[1] - e0) < 1.0
+
+
+def test_mission_from_ground_without_takeoff_item_and_completion(sim: Sim) -> None:
+    items = square(sim, 20.0, 8.0)
+    upload(sim, items)
+    sim.arm()
+    assert sim.set_mode(4, 4).result == 0
+    sim.until(lambda: sim.ap.mission.state == M.MISSION_STATE_COMPLETE, 120)
+    assert sim.ap.mode.name == "AUTO_LOITER"
+    sim.clear()
+    mc = sim.wait("MISSION_CURRENT")
+    assert mc.mission_state == M.MISSION_STATE_COMPLETE and mc.seq == 3
+    assert abs(sim.ap.height_m - 8.0) < 0.5
+
+
+# ------------------------------------------------------------------ params
+def test_param_list_count_and_index(sim: Sim) -> None:
+    sim.mav.param_request_list_send(1, 1)
+    sim.step(0.1)
+    pvs = [m for m in sim.drain() if m.get_type() == "PARAM_VALUE"]
+    n = pvs[0].param_count
+    assert len(pvs) == n and sorted(p.param_index for p in pvs) == list(range(n))
+    names = {p.param_id for p in pvs}
+    for name in (
+        "COM_OF_LOSS_T",
+        "COM_OBL_RC_ACT",
+        "MIS_TAKEOFF_ALT",
+        "MPC_XY_VEL_MAX",
+        "RTL_RETURN_ALT",
+    ):
+        assert name in names
+
+
+def test_param_read_by_name_and_index(sim: Sim) -> None:
+    sim.mav.param_request_read_send(1, 1, b"MIS_TAKEOFF_ALT", -1)
+    pv = sim.wait("PARAM_VALUE")
+    assert pv.param_id == "MIS_TAKEOFF_ALT" and pv.param_type == M.MAV_PARAM_TYPE_REAL32
+    assert abs(pv.param_value - 2.5) < 1e-6
+    sim.mav.param_request_read_send(1, 1, b"", pv.param_index)
+    assert sim.wait("PARAM_VALUE").param_id == "MIS_TAKEOFF_ALT"
+
+
+def test_param_int32_bytewise_encoding(sim: Sim) -> None:
+    import struct
+
+    sim.mav.param_request_read_send(1, 1, b"COM_OBL_RC_ACT", -1)
+    pv = sim.wait("PARAM_VALUE")
+    assert pv.param_type == M.MAV_PARAM_TYPE_INT32
+    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 3
+    raw = struct.unpack("<f", struct.pack("<i", 4))[0]
+    sim.mav.param_set_send(1, 1, b"COM_OBL_RC_ACT", raw, M.MAV_PARAM_TYPE_INT32)
+    echo = sim.wait("PARAM_VALUE", lambda m: m.param_id == "COM_OBL_RC_ACT")
+    assert echo.param_type == M.MAV_PARAM_TYPE_INT32 and echo.param_value == raw
+    assert sim.ap.p("COM_OBL_RC_ACT") == 4
+
+
+def test_param_set_echo_and_effect(sim: Sim) -> None:
+    echo = sim.set_param("MPC_XY_CRUISE", 7.25)
+    assert echo.param_type == M.MAV_PARAM_TYPE_REAL32 and abs(echo.param_value - 7.25) < 1e-6
+    assert sim.ap.p("MPC_XY_CRUISE") == pytest.approx(7.25)
+
+
+def test_param_set_refused_values_echo_old(sim: Sim) -> None:
+    for value in (math.nan, -5.0):
+        echo = sim.set_param("COM_OF_LOSS_T", value)
+        assert echo.param_value == pytest.approx(1.0)
+    echo = sim.set_param("MAV_SYS_ID", 9.0)
+    assert echo.param_value != 9.0
+    assert any("refused" in t for t in sim.texts())
+
+
+def test_unknown_param_read_reports(sim: Sim) -> None:
+    sim.mav.param_request_read_send(1, 1, b"NO_SUCH_PARAM", -1)
+    t = sim.wait("STATUSTEXT")
+    assert "NO_SUCH_PARAM" in t.text
+
+
+def test_mavlink_ftp_is_nakked(sim: Sim) -> None:
+    payload = bytearray(251)
+    payload[0:2] = (5).to_bytes(2, "little")
+    payload[3] = 4  # OpenFileRO
+    payload[4] = len(b"@PARAM/param.pck")
+    payload[12 : 12 + 16] = b"@PARAM/param.pck"
+    sim.mav.file_transfer_protocol_send(0, 1, 1, list(payload))
+    r = sim.wait("FILE_TRANSFER_PROTOCOL")
+    data = bytes(r.payload)
+    assert data[3] == 129 and data[5] == 4 and int.from_bytes(data[0:2], "little") == 6
