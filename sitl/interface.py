@@ -129,10 +129,12 @@ class Action:
         return Action(**{f.name: np.asarray(getattr(self, f.name)[index]) for f in fields(self)})
 
     @staticmethod
-    def stack(actions: list[Action], axis: int = 0) -> Action:
+    def stack(actions: list[Action]) -> Action:
+        """Actions of equal shape stacked along a new first batch dimension (e.g. one per UAV
+        -> the (I,) action of a fleet)."""
         return Action(
             **{
-                f.name: np.stack([np.asarray(getattr(a, f.name)) for a in actions], axis=axis)
+                f.name: np.stack([np.asarray(getattr(a, f.name)) for a in actions])
                 for f in fields(Action)
             }
         )
