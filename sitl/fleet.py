@@ -23,6 +23,7 @@ from sitl.clock import Clock
 from sitl.mavlink.autopilot import Autopilot
 from sitl.mavlink.endpoint import COMPID, VehicleEndpoint
 from sitl.mavlink.link import Link, LinkError
+from sitl.mavlink.modes import FlightMode
 from sitl.mavlink.params import ParamStore, param_specs
 from sitl.mavlink.signing import parse_key
 from sitl.mavlink.tlog import TlogWriter
@@ -232,7 +233,8 @@ class Fleet:
         if poll:
             self.poll()
         aps = self.autopilots
-        ctrl = np.array([ap.decide() for ap in aps], dtype=np.float64).reshape(self.n, 12)
+        ctrl = np.array([self._decide(k) for k in range(self.n)], dtype=np.float64)
+        ctrl = ctrl.reshape(self.n, 12)
         mask, target, ff = ctrl[:, 0:3], ctrl[:, 3:6], ctrl[:, 6:9]
         lim = self.limits
         # per axis: a position target (the world model's P law, + feed-forward) or a velocity
@@ -277,15 +279,40 @@ class Fleet:
         for ep in self.endpoints:
             ep.tick(t)
 
+    def _decide(self, k: int) -> tuple[float, ...]:
+        """One vehicle's control target; an internal error makes it hold and report, never
+        stops the fleet (strict mode re-raises)."""
+        ap = self.autopilots[k]
+        try:
+            return ap.decide()
+        except Exception as exc:
+            ep = self.endpoints[k]
+            ep.status.handler_errors += 1
+            if self.config.strict:
+                raise
+            ap.mode = FlightMode.AUTO_LOITER
+            ap.hold = ap.pos
+            ap.text(f"Internal error ({type(exc).__name__}): holding", 2)
+            ap.control = ap.safe_hold_control()
+            return ap.control
+
     def run_for(self, sim_s: float) -> None:
         """Lockstep: advance simulated time by sim_s (whole physics steps)."""
         for _ in range(max(1, round(sim_s / self.dt))):
             self.tick()
 
     def run_realtime(
-        self, clock: Clock, should_stop: Callable[[], bool], max_wait_s: float = 0.05
+        self,
+        clock: Clock,
+        should_stop: Callable[[], bool],
+        max_wait_s: float = 0.05,
+        on_tick: Callable[[Fleet], None] | None = None,
     ) -> None:
-        """Tick at physics_hz on `clock`, answering packets as they arrive, until should_stop()."""
+        """Tick at physics_hz on `clock`, answering packets as they arrive, until should_stop().
+
+        `on_tick(fleet)` runs after every physics step (a mission driver can hand the vehicle
+        state, `fleet.pos` / `fleet.vel` in the area's NED frame, to the world model there).
+        """
         sel = selectors.DefaultSelector()
         for ep in self.endpoints:
             for link in ep.links:
@@ -309,6 +336,8 @@ class Fleet:
                     self.stats.messages_in += key.data.poll(self.t)
                 for _ in range(burst):
                     self.tick(poll=False)
+                    if on_tick is not None:
+                        on_tick(self)
                 if self.stats.ticks % 100 < burst:
                     for tl in self.tlogs:
                         tl.flush()

@@ -378,7 +378,18 @@ class Autopilot:
 
     def _mission_control(self) -> Control:
         run = self.mission
+        # Items without motion (DO_*) are done at once; a DO_JUMP loop with no NAV item in it
+        # would never end, so give up after visiting every item a couple of times.
+        budget = 2 * len(run.items) + 2
         while True:
+            budget -= 1
+            if budget < 0:
+                run.state = M.MISSION_STATE_COMPLETE
+                self.text(
+                    "Mission loops without a navigation item: holding", M.MAV_SEVERITY_WARNING
+                )
+                self._enter(FlightMode.AUTO_LOITER)
+                return self._hold_control()
             if run.current >= len(run.items):
                 run.current = max(len(run.items) - 1, 0)
                 run.state = M.MISSION_STATE_COMPLETE
@@ -473,8 +484,8 @@ class Autopilot:
             wait = it.param1 if cmd in (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_TIME) else 0
             wait = wait if math.isfinite(wait) and wait > 0 else 0.0
             if self.now - run.item_started >= wait:
-                self._item_done()
-                return self._mission_control()
+                self._item_done()  # the next item takes over on the next physics step
+                return self._goto_control(target, cruise)
         return self._goto_control(target, cruise)
 
     # ------------------------------------------------------------- setpoints
@@ -556,6 +567,12 @@ class Autopilot:
             upc,
             self.p("MPC_Z_VEL_MAX_DN"),
         )
+
+    def safe_hold_control(self) -> Control:
+        """Hold where it is (in the air) or idle (on the ground): the fallback after an error."""
+        if not self.in_air:
+            return self._idle_control()
+        return self._goto_control(self.pos)
 
     def _hold_control(self) -> Control:
         if not self.in_air:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -166,7 +167,13 @@ class VehicleEndpoint(Services):
             for msgid in sched.due(now):
                 build = builders.get(msgid)
                 if build is not None:
-                    link.send(build())
+                    try:
+                        link.send(build())
+                    except (struct.error, OverflowError, ValueError):
+                        # a value that does not fit its field: skip this one message
+                        self.status.handler_errors += 1
+                        if self.strict:
+                            raise
 
     def _drain_events(self) -> None:
         ap = self.ap
@@ -211,13 +218,20 @@ class VehicleEndpoint(Services):
         self._drain_events()
 
     def _on_set_mode(self, msg: mav.MAVLink_message) -> None:
+        """Legacy SET_MODE: handled like DO_SET_MODE and, as PX4 does, acked as command 176."""
         mode = mode_from_custom_mode(int(msg.custom_mode))
         if mode is None:
-            self.statustext("SET_MODE: unknown PX4 mode", M.MAV_SEVERITY_WARNING)
-            return
-        _result, reason = self.ap.set_mode(mode)
+            result, reason = M.MAV_RESULT_DENIED, "SET_MODE: unknown PX4 mode"
+        else:
+            result, reason = self.ap.set_mode(mode)
+        self._send(
+            mav.MAVLink_command_ack_message(
+                M.MAV_CMD_DO_SET_MODE, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+            )
+        )
         if reason:
             self.statustext(reason, M.MAV_SEVERITY_WARNING)
+        self._drain_events()
 
     # Services ---------------------------------------------------------
     def set_message_interval(self, msgid: int, interval_us: float) -> int:

@@ -49,6 +49,7 @@ _RELATIVE_ALT = frozenset(
 _TERRAIN_ALT = frozenset({mav.MAV_FRAME_GLOBAL_TERRAIN_ALT, mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
 
 Axis3 = tuple[float | None, float | None, float | None]
+MAX_ABS_POSITION = 1e7  # m (local frames) or degrees/metres (global): anything beyond is garbage
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,8 @@ def _check_common(mask: int, fields: dict[str, float]) -> None:
     for n in names:
         if not math.isfinite(fields[n]):
             raise SetpointError(f"non-finite {n} ({fields[n]}) in a field type_mask {mask} uses")
+        if n in ("x", "y", "z") and abs(fields[n]) > MAX_ABS_POSITION:
+            raise SetpointError(f"{n} = {fields[n]:g} is out of range")
 
 
 def _yaw_parts(mask: int, yaw: float, yaw_rate: float) -> tuple[float | None, float | None]:

@@ -110,3 +110,25 @@ def test_mavproxy_console_reads_position_and_changes_mode(realtime, tmp_path: Pa
         assert ap.armed
     finally:
         proxy.close()
+
+
+def test_mavproxy_signing_passphrase(realtime, tmp_path: Path) -> None:
+    import hashlib
+
+    key = hashlib.sha256(b"uasnet-test").digest()  # MAVProxy's passphrase -> key
+    rt = realtime(make_scenario(), 1.0, signing_key=key)
+    ap = rt.fleet.autopilots[0]
+    proxy = Proxy(rt.api_port, tmp_path)
+    try:
+        proxy.wait_for("Detected vehicle 1:1")
+        proxy.send("long DO_SET_MODE 1 3 0")  # unsigned: refused, no ACK
+        time.sleep(1.0)
+        assert ap.mode.name == "AUTO_LOITER"
+        assert rt.fleet.endpoints[0].status.rejected_signing > 0
+        proxy.send("signing key uasnet-test")
+        time.sleep(0.5)
+        proxy.send("long DO_SET_MODE 1 3 0")
+        proxy.wait_for("DO_SET_MODE: ACCEPTED")
+        assert ap.mode.name == "POSCTL"
+    finally:
+        proxy.close()
