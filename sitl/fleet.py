@@ -10,6 +10,7 @@ simulated clock: `tick()` advances it by one physics step (lockstep: tests and
 from __future__ import annotations
 
 import ipaddress
+import math
 import selectors
 import time
 from collections.abc import Callable
@@ -28,7 +29,13 @@ from sitl.mavlink.params import ParamStore, param_specs
 from sitl.mavlink.signing import parse_key
 from sitl.mavlink.tlog import TlogWriter
 from sitl.trajectories import waypoints
-from sitl.vehicle import VehicleLimits, integrate, position_command, propulsion_power_w
+from sitl.vehicle import (
+    VehicleLimits,
+    integrate,
+    integrate_one,
+    position_command,
+    propulsion_power_w,
+)
 from sitl.world import initial_positions
 
 PX4_API_LOCAL_OFFSET = 40  # PX4 SITL: the vehicle listens on 14580+k and sends to 14540+k
@@ -36,6 +43,9 @@ PX4_GCS_LOCAL_OFFSET = 4020  # ... and listens on 18570+k for its GCS link to 14
 
 
 MAX_VEHICLES = 254
+SCALAR_FLEET_MAX = 4
+"""Up to this many vehicles the physics runs in plain floats (numpy's per-call overhead
+dominates a (1, 3) array); beyond it, vectorised."""
 MAX_BURST = 5  # physics steps run back to back when behind, between two input polls
 
 
@@ -233,25 +243,16 @@ class Fleet:
         if poll:
             self.poll()
         aps = self.autopilots
-        ctrl = np.array([self._decide(k) for k in range(self.n)], dtype=np.float64)
-        ctrl = ctrl.reshape(self.n, 12)
-        mask, target, ff = ctrl[:, 0:3], ctrl[:, 3:6], ctrl[:, 6:9]
-        lim = self.limits
-        # per axis: a position target (the world model's P law, + feed-forward) or a velocity
-        aimed = np.where(mask > 0.0, target, self.pos)
-        v_cmd = position_command(self.pos, aimed, lim, ff)
-        hcap = ctrl[:, 9]
-        h = np.hypot(v_cmd[:, 0], v_cmd[:, 1])
-        scale = np.where(h > hcap, hcap / np.maximum(h, 1e-12), 1.0)
-        v_cmd[:, 0] *= scale
-        v_cmd[:, 1] *= scale
-        v_cmd[:, 2] = np.clip(v_cmd[:, 2], -ctrl[:, 10], ctrl[:, 11])
+        controls = [self._decide(k) for k in range(self.n)]
         flying = np.array([ap.in_air for ap in aps], dtype=bool)
         armed = np.array([ap.armed for ap in aps], dtype=bool)
         noise = None
         if self.wind_sigma > 0:
             noise = self._rng.standard_normal((self.n, 3)) * flying[:, None]
-        pos, vel = integrate(self.pos, self.vel, v_cmd, self.dt, lim, self.wind_sigma, noise)
+        if self.n <= SCALAR_FLEET_MAX:
+            pos, vel = self._kinematics_scalar(controls, noise)
+        else:
+            pos, vel = self._kinematics(controls, noise)
         below = pos[:, 2] > 0.0
         if below.any():
             pos[below, 2] = 0.0
@@ -278,6 +279,57 @@ class Fleet:
             ap.observe(t, tuple(pl[k]), tuple(vl[k]), el[k], pw[k], dt)  # type: ignore[arg-type]
         for ep in self.endpoints:
             ep.tick(t)
+
+    def _kinematics(
+        self, controls: list[tuple[float, ...]], noise: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The fleet's physics step, vectorised: each vehicle's control (per-axis position
+        mask, target, feed-forward, horizontal speed cap, climb and sink caps) through the
+        world model's P law, caps and `integrate`."""
+        ctrl = np.array(controls, dtype=np.float64).reshape(self.n, 12)
+        mask, target, ff = ctrl[:, 0:3], ctrl[:, 3:6], ctrl[:, 6:9]
+        lim = self.limits
+        aimed = np.where(mask > 0.0, target, self.pos)
+        v_cmd = position_command(self.pos, aimed, lim, ff)
+        hcap = ctrl[:, 9]
+        h = np.hypot(v_cmd[:, 0], v_cmd[:, 1])
+        scale = np.where(h > hcap, hcap / np.maximum(h, 1e-12), 1.0)
+        v_cmd[:, 0] *= scale
+        v_cmd[:, 1] *= scale
+        v_cmd[:, 2] = np.clip(v_cmd[:, 2], -ctrl[:, 10], ctrl[:, 11])
+        return integrate(self.pos, self.vel, v_cmd, self.dt, lim, self.wind_sigma, noise)
+
+    def _kinematics_scalar(
+        self, controls: list[tuple[float, ...]], noise: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """`_kinematics` one vehicle at a time in plain floats (`integrate_one`): the same
+        equations, without numpy's per-call overhead, for small fleets."""
+        lim = self.limits
+        kp = lim.kp_pos_per_s
+        pl, vl = self.pos.tolist(), self.vel.tolist()
+        nl = noise.tolist() if noise is not None else None
+        pos_out, vel_out = [], []
+        for k, c in enumerate(controls):
+            p = pl[k]
+            cmd = [kp * ((c[3 + a] if c[a] > 0.0 else p[a]) - p[a]) + c[6 + a] for a in range(3)]
+            h = math.hypot(cmd[0], cmd[1])
+            if h > c[9]:
+                f = c[9] / max(h, 1e-12)
+                cmd[0] *= f
+                cmd[1] *= f
+            cmd[2] = min(max(cmd[2], -c[10]), c[11])
+            p2, v2 = integrate_one(
+                (p[0], p[1], p[2]),
+                (vl[k][0], vl[k][1], vl[k][2]),
+                (cmd[0], cmd[1], cmd[2]),
+                self.dt,
+                lim,
+                self.wind_sigma,
+                None if nl is None else (nl[k][0], nl[k][1], nl[k][2]),
+            )
+            pos_out.append(p2)
+            vel_out.append(v2)
+        return np.array(pos_out, dtype=np.float64), np.array(vel_out, dtype=np.float64)
 
     def _decide(self, k: int) -> tuple[float, ...]:
         """One vehicle's control target; an internal error makes it hold and report, never

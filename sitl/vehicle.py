@@ -7,6 +7,7 @@ learning envs call it `train_substeps` times per frame. Same code, two rates.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,6 +94,44 @@ def integrate(
     if wind_sigma > 0.0 and noise is not None:
         p_new = p_new + wind_sigma * np.sqrt(dt_s) * np.asarray(noise, dtype=np.float64)
     return p_new, v_new
+
+
+Vec3 = tuple[float, float, float]
+
+
+def integrate_one(
+    pos: Vec3,
+    vel: Vec3,
+    v_cmd: Vec3,
+    dt_s: float,
+    lim: VehicleLimits,
+    wind_sigma: float = 0.0,
+    noise: Vec3 | None = None,
+) -> tuple[Vec3, Vec3]:
+    """`integrate` for one vehicle in plain floats: the same equations without numpy's
+    per-call overhead, for the SITL's small fleets at high speed-ups (tested equal to
+    `integrate`)."""
+    cn, ce, cd = v_cmd
+    h = math.hypot(cn, ce)
+    if h > 1e-12:
+        f = min(max(h, lim.v_min_m_s), lim.v_max_m_s) / h
+        tn, te = cn * f, ce * f
+    else:
+        tn = te = 0.0
+    td = min(max(cd, -lim.v_up_max_m_s), lim.v_down_max_m_s)
+    lag = 1.0 - math.exp(-dt_s / lim.tau_v_s)
+    vn, ve, vd = vel
+    dn, de, dd = (tn - vn) * lag, (te - ve) * lag, (td - vd) * lag
+    norm = math.sqrt(dn * dn + de * de + dd * dd)
+    k = min(1.0, lim.a_max_m_s2 * dt_s / max(norm, 1e-12))
+    wn, we, wd = vn + dn * k, ve + de * k, vd + dd * k
+    pn = pos[0] + 0.5 * (vn + wn) * dt_s
+    pe = pos[1] + 0.5 * (ve + we) * dt_s
+    pd = pos[2] + 0.5 * (vd + wd) * dt_s
+    if wind_sigma > 0.0 and noise is not None:
+        s = wind_sigma * math.sqrt(dt_s)
+        pn, pe, pd = pn + s * noise[0], pe + s * noise[1], pd + s * noise[2]
+    return (pn, pe, pd), (wn, we, wd)
 
 
 def propulsion_power_w(speed_m_s: ArrayLike, prop: Propulsion) -> FloatArray:
