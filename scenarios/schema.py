@@ -221,6 +221,8 @@ class Fleet(_Model):
     altitude_m: PositiveFloat = 120.0
     limits: Limits = Limits()
     wind_sigma_m_sqrt_s: NonNegFloat = 0.5
+    gps_noise_m: NonNegFloat = 0.3
+    """SITL: standard deviation of the GPS_RAW_INT position noise (0 turns it off)."""
     battery_wh: PositiveFloat = 100.0
     propulsion: Propulsion = Propulsion()
     trajectory: Trajectory = Trajectory()

@@ -88,6 +88,7 @@ class FleetConfig:
             "gcs_port": net.gcs_port,
             "signing_key": key,
             "seed": scenario.run.seed,
+            "gps_noise_m": scenario.fleet.gps_noise_m,
         }
         base.update(overrides)
         return cls(**base)  # type: ignore[arg-type]
