@@ -48,11 +48,11 @@ def clip_velocity(v_cmd: ArrayLike, lim: VehicleLimits) -> FloatArray:
     """
     v = np.array(v_cmd, dtype=np.float64, copy=True)
     h = np.hypot(v[..., 0], v[..., 1])
-    target = np.clip(h, lim.v_min_m_s, lim.v_max_m_s)
+    target = np.minimum(np.maximum(h, lim.v_min_m_s), lim.v_max_m_s)  # np.clip: slower
     scale = np.where(h > 1e-12, target / np.maximum(h, 1e-12), 0.0)
     v[..., 0] *= scale
     v[..., 1] *= scale
-    v[..., 2] = np.clip(v[..., 2], -lim.v_up_max_m_s, lim.v_down_max_m_s)
+    v[..., 2] = np.minimum(np.maximum(v[..., 2], -lim.v_up_max_m_s), lim.v_down_max_m_s)
     return v
 
 

@@ -165,6 +165,9 @@ class World:
         self._w = np.zeros((B, I, 2))
         self._u = np.zeros((B, 2 * J))
         self._wind = np.zeros((B, self.substeps, I, 3))
+        n_m, e_m = sc.area.size_m
+        self._fence_lo = np.broadcast_to(np.array([0.0, 0.0, -np.inf]), (B, I, 3)).copy()
+        self._fence_hi = np.broadcast_to(np.array([n_m, e_m, np.inf]), (B, I, 3)).copy()
         self.last_velocity_cmd = np.zeros((B, I, 2))
         self.last_sensor = np.full((B, I), NO_SENSOR, dtype=np.int64)
         self.begin_frame()
@@ -425,19 +428,19 @@ class World:
         for d in (pos, size - pos):
             brake = np.sqrt(lim.a_max_m_s2 * np.maximum(d, 0.0))
             caps.append(np.minimum(brake, lim.kp_pos_per_s * d))
-        return np.clip(cmd_ne, -caps[0], caps[1])
+        return np.minimum(np.maximum(cmd_ne, -caps[0]), caps[1])
 
     def _fence_in(self, size: F) -> None:
         """The hard edge of the geofence: a vehicle pushed past the area's edge (by the
         velocity lag under a mixed command, or by the wind) is put back on it and loses its
-        outward velocity."""
-        ne = self.pos[..., :2]
-        vel = self.vel[..., :2]
-        low, high = ne < 0.0, ne > size
-        if low.any() or high.any():
-            np.clip(ne, 0.0, size, out=ne)
-            vel[low] = np.maximum(vel[low], 0.0)
-            vel[high] = np.minimum(vel[high], 0.0)
+        outward velocity. (Whole (B, I, 3) arrays against full-shape bounds: numpy is several
+        times slower on the strided [..., :2] views.)"""
+        lo, hi = self._fence_lo, self._fence_hi
+        low, high = self.pos < lo, self.pos > hi
+        np.maximum(self.pos, lo, out=self.pos)
+        np.minimum(self.pos, hi, out=self.pos)
+        np.copyto(self.vel, np.maximum(self.vel, 0.0), where=low)
+        np.copyto(self.vel, np.minimum(self.vel, 0.0), where=high)
 
     def _sensors_evolve(self) -> tuple[I64, I64]:
         J = self.n_sensor
