@@ -184,8 +184,13 @@ class World:
     def done(self) -> bool:
         return self.frame >= self.frames
 
-    def begin_frame(self) -> None:
-        """Geometry, mean gains and this frame's block fading."""
+    def begin_frame(self, draw_fading: bool = True) -> None:
+        """Geometry, mean gains and this frame's block fading.
+
+        draw_fading=False recomputes only the geometry and gains (the fading does not depend
+        on position): a driver that moves the vehicles after `reset` (the SITL, whose fleet
+        is airborne somewhere else when the episode starts) calls `set_vehicles` then
+        `begin_frame(draw_fading=False)`, so that its random draws stay those of `step`."""
         dn = self.pos[:, :, 0, None] - self.sensors_ne[:, 0]
         de = self.pos[:, :, 1, None] - self.sensors_ne[:, 1]
         dn *= dn
@@ -193,7 +198,7 @@ class World:
         dn += de
         self.dist_sq = dn
         self.gain = self.channel.mean_gain_sq(dn, -self.pos[..., 2, None])
-        if self.channel.rayleigh:
+        if self.channel.rayleigh and draw_fading:
             for b, g in enumerate(self._channel_rng):
                 g.standard_exponential(out=self.fade[b])
         radius = self.scenario.channel.coverage_radius_m

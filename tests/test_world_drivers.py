@@ -40,3 +40,20 @@ def test_set_vehicles_checks_shapes() -> None:
     w.reset([0])
     with pytest.raises(ValueError, match=r"shape \(1, 3, 3\)"):
         w.set_vehicles(np.zeros((3, 3)), np.zeros((3, 3)))
+
+
+def test_external_driver_episode_start_keeps_the_random_draws() -> None:
+    """reset + set_vehicles + begin_frame(draw_fading=False) = reset, when the vehicles
+    are where reset put them: the fading of frame 0 is drawn once, not twice."""
+    sc = load_scenario(SCENARIO_DIR / "mfhppo_paper.yaml")
+    a, b = World(sc), World(sc)
+    a.reset([9])
+    b.reset([9])
+    b.set_vehicles(a.pos, a.vel)
+    b.begin_frame(draw_fading=False)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        act = random_action(rng, sc, a.observe())
+        ra, rb = a.step(act), b.step(act)
+        assert np.array_equal(ra.outcome, rb.outcome)
+        np.testing.assert_array_equal(a.observe().channel_gain_db, b.observe().channel_gain_db)
