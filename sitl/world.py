@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from scenarios.schema import InitialFill, Problem, Scenario, StartLayout
 from sitl.channel import ChannelModel, aged_gain
 from sitl.field import sensor_positions
+from sitl.guidance import follow_waypoints, geofence
 from sitl.interface import NO_SENSOR, Action, Observation
 from sitl.trajectories import waypoints as trajectory_waypoints
 from sitl.vehicle import VehicleLimits, integrate, propulsion_power_w
@@ -398,43 +399,6 @@ class World:
     def _aged(self, g: F, x: F, speed: F, w: F) -> F:
         return aged_gain(g, x, self.channel.rho(speed), w[..., 0], w[..., 1])
 
-    def _follow_waypoints(self, speed: F, accept: float, h: float) -> F:
-        """Horizontal command toward the current waypoint at the cruise speed.
-
-        A waypoint counts as reached within max(acceptance radius, speed h) or once the
-        vehicle has passed it along the leg from the previous waypoint (so a turn wider
-        than the loop does not make it orbit the waypoint)."""
-        assert self.waypoints is not None
-        n_wp = self.waypoints.shape[1]
-        uav = np.arange(self.n_uav)[None, :]
-        pos = self.pos[..., :2]
-        target = self.waypoints[uav, self.wp_index]
-        prev = self.waypoints[uav, (self.wp_index - 1) % n_wp]
-        d = target - pos
-        dist = np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
-        leg = target - prev
-        along = np.sum((pos - prev) * leg, axis=-1)
-        passed = along >= np.sum(leg * leg, axis=-1)
-        reached = (dist < np.maximum(accept, speed * h)) | passed
-        self.wp_index = np.where(reached, (self.wp_index + 1) % n_wp, self.wp_index)
-        d = self.waypoints[uav, self.wp_index] - pos
-        dist = np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
-        return d * (speed / np.maximum(dist, 1e-9))[..., None]
-
-    def _geofence(self, cmd_ne: F, size: F) -> F:
-        """Limit the velocity toward each edge of the area so the vehicle stops before it
-        (both problems: a lawnmower turn at speed would otherwise swing out of the area):
-        at distance d the outward speed is at most min(sqrt(a_max d), Kp d) (braking at half
-        the acceleration limit, which leaves room for the velocity lag; Kp d < 0 outside
-        brings it back)."""
-        lim = self.limits
-        pos = self.pos[..., :2]
-        caps = []
-        for d in (pos, size - pos):
-            brake = np.sqrt(lim.a_max_m_s2 * np.maximum(d, 0.0))
-            caps.append(np.minimum(brake, lim.kp_pos_per_s * d))
-        return np.minimum(np.maximum(cmd_ne, -caps[0]), caps[1])
-
     def _fence_in(self, size: F) -> None:
         """The hard edge of the geofence: a vehicle pushed past the area's edge (by the
         velocity lag under a mixed command, or by the wind) is put back on it and loses its
@@ -484,11 +448,15 @@ class World:
             if not np.all(np.isfinite(cmd_ne)):
                 raise ValueError("action.velocity_ne_m_s must be finite")
         accept = sc.fleet.trajectory.acceptance_radius_m
+        loops = None if self.waypoints is None else self.waypoints[None]  # (1, I, N, 2)
         v_cmd = np.zeros((B, I, 3))
         for k in range(self.substeps):
             if self.problem is Problem.PACKET_LOSS:
-                cmd_ne = self._follow_waypoints(speed, max(accept, 0.0), h)
-            v_cmd[..., :2] = self._geofence(cmd_ne, size)
+                assert loops is not None
+                self.wp_index, cmd_ne = follow_waypoints(
+                    loops, self.wp_index, self.pos[..., :2], speed, np.maximum(accept, speed * h)
+                )
+            v_cmd[..., :2] = geofence(cmd_ne, self.pos[..., :2], size, lim)
             v_cmd[..., 2] = lim.kp_pos_per_s * (z_sp - self.pos[..., 2])
             self.pos, self.vel = integrate(
                 self.pos, self.vel, v_cmd, h, lim, sigma, None if noise is None else noise[:, k]
