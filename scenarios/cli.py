@@ -48,6 +48,12 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _companion(args: argparse.Namespace) -> int:
+    from autopilot_bridge.companion_cli import run_companion
+
+    return run_companion(load_scenario(args.scenario), args)
+
+
 def _sitl_serve(args: argparse.Namespace) -> int:
     from sitl.serve import run
 
@@ -88,6 +94,12 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seed", type=int, default=0)
     sw.add_argument("--out", default="results/sweep")
     sw.set_defaults(func=_sweep)
+
+    comp = sub.add_parser("companion", help="fly one UAV with a policy (companion computer)")
+    from autopilot_bridge.companion_cli import add_arguments as companion_arguments
+
+    companion_arguments(comp)
+    comp.set_defaults(func=_companion)
 
     sitl = sub.add_parser("sitl", help="the simulated MAVLink fleet")
     sitl_sub = sitl.add_subparsers(dest="sitl_command", required=True, metavar="ACTION")

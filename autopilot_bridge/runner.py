@@ -1,0 +1,272 @@
+"""The companion runner: a policy closing the loop over MAVLink, as on a real companion computer.
+
+Per frame: wait for the radio's scan of the frame (its channel measurements and the swarm's
+shared state), build the Observation from telemetry and the sensors' last reports (the same
+type the in-process World builds), ask the policy, beacon the chosen sensor, stream the
+motion as velocity setpoints (waypoint-loop following at the chosen cruise speed, or the
+chosen velocity, both through the world model's guidance laws), take the sensor's data,
+ACK it, and log the decision. Before the first frame it arms, takes off and switches to
+OFFBOARD; after the last it returns and lands (or holds).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from autopilot_bridge.clock import Clock
+from autopilot_bridge.errors import BridgeError, LinkLost, OffboardError
+from autopilot_bridge.knowledge import Knowledge
+from autopilot_bridge.offboard import OffboardState
+from autopilot_bridge.radio import BeaconArgs, RadioClient, Survey
+from autopilot_bridge.vehicle import Vehicle
+
+
+class RunnerError(BridgeError):
+    """The runner cannot go on (radio silent, scenario mismatch, vehicle lost, ...)."""
+
+
+@dataclass(frozen=True)
+class RunnerOptions:
+    rate_hz: float = 20.0
+    """Setpoint stream rate (>= 10 Hz)."""
+    control_hz: float = 10.0
+    """How often the motion command is recomputed between frames (waypoint following)."""
+    takeoff_timeout_s: float = 120.0
+    frame_timeout_s: float = 10.0
+    """Longest wait for the next frame's scan before giving up (clock seconds)."""
+    land_at_end: bool = True
+    """Return and land after the last frame (else: hold)."""
+
+
+@dataclass
+class RunReport:
+    frames: int = 0
+    deliveries: int = 0
+    packets: int = 0
+    outcomes: dict[str, int] = field(default_factory=dict)
+    ended: str = ""
+
+
+class DecisionLog:
+    """One JSON object per frame; written to `path.partial` and renamed on close, so a
+    finished log is never half-written (a crashed run leaves the .partial to inspect)."""
+
+    def __init__(self, path: str | Path | None) -> None:
+        self.path = None if path is None else Path(path)
+        self._fh: IO[str] | None = None
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = self.partial.open("w", encoding="utf-8")
+
+    @property
+    def partial(self) -> Path:
+        assert self.path is not None
+        return self.path.with_name(self.path.name + ".partial")
+
+    def write(self, record: dict[str, Any]) -> None:
+        if self._fh is not None:
+            self._fh.write(json.dumps(record, allow_nan=True) + "\n")
+            self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh is not None and self.path is not None:
+            self._fh.close()
+            self._fh = None
+            os.replace(self.partial, self.path)
+
+
+def check_survey(survey: Survey, scenario: Any, uav: int) -> None:
+    """The radio and the companion must run the same scenario; name what differs."""
+    wrong = []
+    if len(survey.sensor_ne_m) != scenario.sensors.count:
+        wrong.append(f"sensors: radio {len(survey.sensor_ne_m)}, scenario {scenario.sensors.count}")
+    if survey.n_uav != scenario.fleet.count:
+        wrong.append(f"UAVs: radio {survey.n_uav}, scenario {scenario.fleet.count}")
+    if survey.uav_index != uav:
+        wrong.append(f"UAV index: radio {survey.uav_index}, companion {uav}")
+    if survey.aoi_problem != (scenario.problem.value == "aoi"):
+        wrong.append(f"problem: radio {'aoi' if survey.aoi_problem else 'packet_loss'}, "
+                     f"scenario {scenario.problem.value}")  # fmt: skip
+    if abs(survey.dt_frame_s - scenario.time.dt_frame_s) > 1e-9:
+        wrong.append(f"frame: radio {survey.dt_frame_s} s, scenario {scenario.time.dt_frame_s} s")
+    if wrong:
+        raise RunnerError(f"the radio and scenario {scenario.name!r} disagree: " + "; ".join(wrong))
+
+
+class CompanionRunner:
+    """Flies UAV `uav` of `scenario` with `policy` through `vehicle` and `radio`."""
+
+    def __init__(
+        self,
+        scenario: Any,
+        uav: int,
+        vehicle: Vehicle,
+        radio: RadioClient,
+        policy: Any,
+        clock: Clock,
+        log: DecisionLog | None = None,
+        options: RunnerOptions | None = None,
+    ) -> None:
+        from policies.runtime.mission import VehicleLimits, waypoints
+
+        self.sc = scenario
+        self.uav = uav
+        self.vehicle = vehicle
+        self.radio = radio
+        self.policy = policy
+        self.clock = clock
+        self.log = log or DecisionLog(None)
+        self.opt = options or RunnerOptions()
+        self.limits = VehicleLimits.from_config(scenario.fleet.limits)
+        self.size = np.asarray(scenario.area.size_m, dtype=np.float64)
+        loops = waypoints(scenario)
+        self.loop = None if loops is None else loops[uav]
+        n_wp = 0 if self.loop is None else len(self.loop)
+        self.wp_index = np.asarray(1 % n_wp if n_wp else -1, dtype=np.int64)
+        self.action: Any = None
+        self.session: Any = None
+        self.report = RunReport()
+
+    # ------------------------------------------------------------------ state
+    def own_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position (area NED, from the global position about the area's home) and velocity."""
+        from policies.runtime.mission import geodetic_to_ned
+
+        st = self.vehicle.state
+        if st.lat_deg is None or st.lon_deg is None or st.alt_amsl_m is None:
+            raise RunnerError("no GLOBAL_POSITION_INT from the vehicle yet")
+        pos = np.asarray(geodetic_to_ned(st.lat_deg, st.lon_deg, st.alt_amsl_m, self.sc.area.home))
+        vel = np.asarray(st.local_velocity if st.local_velocity is not None else (0.0, 0.0, 0.0))
+        return pos, vel
+
+    def motion_command(self, pos: np.ndarray) -> tuple[float, float, float]:
+        """The velocity setpoint for the current decision, by the world model's laws."""
+        from policies.runtime.mission import follow_waypoints, geofence
+
+        lim = self.limits
+        if self.action is None:
+            cmd = np.zeros(2)
+        elif self.loop is not None and self.sc.problem.value == "packet_loss":
+            speed = float(np.clip(self.action.speed_m_s, lim.v_min_m_s, lim.v_max_m_s))
+            accept = max(self.sc.fleet.trajectory.acceptance_radius_m, speed / self.opt.control_hz)
+            self.wp_index, cmd = follow_waypoints(
+                self.loop, self.wp_index, pos[:2], np.asarray(speed), np.asarray(accept)
+            )
+        else:
+            cmd = np.asarray(self.action.velocity_ne_m_s, dtype=np.float64).reshape(2)
+        cmd = geofence(cmd, pos[:2], self.size, lim)
+        vz = lim.kp_pos_per_s * (-self.sc.fleet.altitude_m - pos[2])
+        vz = min(max(vz, -lim.v_up_max_m_s), lim.v_down_max_m_s)
+        return float(cmd[0]), float(cmd[1]), float(vz)
+
+    def refresh(self) -> None:
+        pos, _ = self.own_state()
+        self.session.set_velocity(*self.motion_command(pos))
+        state = self.session.check()
+        if state is OffboardState.LINK_LOST:
+            raise LinkLost(f"UAV {self.uav}: the vehicle's heartbeat stopped")
+        if state is OffboardState.FAILSAFE:
+            raise OffboardError(
+                f"UAV {self.uav}: the vehicle left OFFBOARD ({self.session.reason})"
+            )
+
+    # ------------------------------------------------------------------- flow
+    def take_off(self) -> None:
+        v = self.vehicle
+        v.arm()
+        v.takeoff(self.sc.fleet.altitude_m)
+        alt = self.sc.fleet.altitude_m
+        if not v.wait_until(lambda: (v.state.relative_alt_m or 0.0) > alt - 1.5,
+                            self.opt.takeoff_timeout_s):  # fmt: skip
+            raise RunnerError(f"UAV {self.uav} did not reach {alt:g} m after takeoff")
+        self.session = v.offboard(rate_hz=self.opt.rate_hz)
+        self.session.set_velocity(0.0, 0.0, 0.0)
+        self.session.start_background()
+        self.session.start()
+
+    def wait_scan(self, frame: int) -> Any:
+        deadline = self.clock.now() + self.opt.frame_timeout_s
+        while True:
+            scan = self.radio.scan(frame, timeout_s=1.0 / self.opt.control_hz)
+            if scan is not None:
+                return scan
+            self.refresh()
+            if self.clock.now() > deadline:
+                raise RunnerError(
+                    f"UAV {self.uav}: no scan of frame {frame} from the radio within "
+                    f"{self.opt.frame_timeout_s:g} s"
+                )
+
+    def fly_frames(self, knowledge: Knowledge) -> None:
+        frame = 0
+        while frame < self.sc.frames:
+            scan = self.wait_scan(frame)
+            pos, vel = self.own_state()
+            wp = -1 if self.loop is None else int(self.wp_index)
+            wp_ne = None if self.loop is None else self.loop[wp]
+            obs = knowledge.observation(scan, pos, vel, wp, wp_ne)
+            self.action = self.policy.act(obs)
+            self.refresh()
+            b = BeaconArgs.from_action(self.action)
+            msg = self.radio.beacon(scan.frame, b.sensor, b.modulation, b.speed_m_s,
+                                    b.velocity_ne_m_s)  # fmt: skip
+            reply = self.radio.await_reply(scan.frame, msg)
+            outcome = "no_reply" if reply is None else reply.status.outcome_name
+            packets = 0
+            if reply is not None and reply.data is not None:
+                knowledge.on_data(reply.data, scan.time_s)
+                self.radio.ack(reply.data)
+                packets = reply.data.packets
+                self.report.deliveries += 1
+                self.report.packets += packets
+            self.report.outcomes[outcome] = self.report.outcomes.get(outcome, 0) + 1
+            self.report.frames += 1
+            self.log.write({
+                "frame": scan.frame, "time_s": scan.time_s, "uav": self.uav,
+                "position_ned_m": pos.tolist(), "velocity_ned_m_s": vel.tolist(),
+                "sensor": b.sensor, "modulation": b.modulation, "speed_m_s": b.speed_m_s,
+                "velocity_ne_m_s": list(b.velocity_ne_m_s), "waypoint_index": wp,
+                "outcome": outcome, "packets": packets,
+            })  # fmt: skip
+            frame = scan.frame + 1
+
+    def finish(self) -> None:
+        if self.session is None:
+            return
+        if self.opt.land_at_end:
+            self.session.return_and_land()
+        else:
+            self.session.hold()
+
+    def run(self) -> RunReport:
+        survey = self.radio.survey()
+        if survey is None:
+            raise RunnerError(
+                f"UAV {self.uav}: the sensor radio at {self.radio.peer} never answered"
+            )
+        check_survey(survey, self.sc, self.uav)
+        knowledge = Knowledge(survey)
+        self.policy.reset(self.sc.run.seed)
+        try:
+            self.take_off()
+            self.fly_frames(knowledge)
+            self.finish()
+            self.report.ended = "completed"
+        finally:
+            self.log.close()
+        return self.report
+
+
+def speedup_clock(speedup: float) -> Clock:
+    from autopilot_bridge.clock import ScaledClock
+
+    if not math.isfinite(speedup) or speedup <= 0:
+        raise RunnerError(f"speed-up must be a positive number, got {speedup}")
+    return ScaledClock(speedup)
