@@ -4,7 +4,10 @@ The vehicle kinematics are the world model's (sitl.vehicle.integrate), vectorise
 over the fleet and stepped at the scenario's physics_hz. Time is the fleet's own
 simulated clock: `tick()` advances it by one physics step (lockstep: tests and
 `serve --lockstep` call it), `run_realtime()` paces ticks against a ScaledClock
-(real time x speed-up) and answers packets as soon as they arrive.
+(real time x speed-up) and answers packets as soon as they arrive. With
+`radio=FleetRadioConfig(...)` the fleet also hosts the UAVs' sensor radios
+(sitl.fleet_radio): polled with the vehicles, ticked every physics step, and in
+lockstep the fleet's time waits while a radio frame waits for beacons.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 
 from scenarios.schema import Scenario
 from sitl.clock import Clock
+from sitl.fleet_radio import FleetRadio, FleetRadioConfig
 from sitl.mavlink.autopilot import Autopilot
 from sitl.mavlink.endpoint import COMPID, VehicleEndpoint
 from sitl.mavlink.link import Link, LinkError
@@ -28,6 +32,7 @@ from sitl.mavlink.modes import FlightMode
 from sitl.mavlink.params import ParamStore, param_specs
 from sitl.mavlink.signing import parse_key
 from sitl.mavlink.tlog import TlogWriter
+from sitl.radio.endpoint import RadioError
 from sitl.trajectories import waypoints
 from sitl.vehicle import (
     VehicleLimits,
@@ -116,6 +121,7 @@ class Fleet:
         scenario: Scenario,
         config: FleetConfig | None = None,
         wall: Callable[[], float] = time.time,
+        radio: FleetRadioConfig | None = None,
     ) -> None:
         cfg = config or FleetConfig.from_scenario(scenario)
         if not _is_loopback(cfg.bind_address) and cfg.signing_key is None:
@@ -148,10 +154,14 @@ class Fleet:
         self.tlogs: list[TlogWriter] = []
         self.endpoints: list[VehicleEndpoint] = []
         self.autopilots: list[Autopilot] = []
+        self.radio: FleetRadio | None = None
+        """The hosted sensor radios (None without `radio=`)."""
         epoch = wall()
         try:
             for k in range(self.n):
                 self._add_vehicle(k, start[k], epoch, wall)
+            if radio is not None:
+                self._add_radio(radio)
         except LinkError as exc:
             self.close()
             raise FleetError(str(exc)) from exc
@@ -231,18 +241,42 @@ class Fleet:
         )
         self.autopilots.append(ap)
 
+    def _add_radio(self, config: FleetRadioConfig) -> None:
+        if self.n != self.scenario.fleet.count:
+            raise FleetError(
+                f"the sensor radio needs the scenario's fleet ({self.scenario.fleet.count} "
+                f"vehicles), this fleet has {self.n}"
+            )
+        try:
+            self.radio = FleetRadio(self, config)
+        except (RadioError, ValueError) as exc:
+            raise FleetError(f"sensor radio: {exc}") from exc
+        if config.start == "now":
+            self.radio.start_episode()
+
     # ---------------------------------------------------------------- stepping
+    @property
+    def held(self) -> bool:
+        """Lockstep radio: the current frame waits for beacons, so time must not move."""
+        return self.radio is not None and self.radio.holding
+
     def poll(self) -> int:
         n = 0
         for ep in self.endpoints:
             n += ep.poll(self.t)
         self.stats.messages_in += n
+        if self.radio is not None:
+            n += self.radio.poll()
         return n
 
-    def tick(self, poll: bool = True) -> None:
-        """One physics step: input (unless the caller polled), control, kinematics, telemetry."""
+    def tick(self, poll: bool = True) -> bool:
+        """One physics step: input (unless the caller polled), control, kinematics, telemetry,
+        the radio. Returns False (and does nothing but read input) while a lockstep radio
+        holds its frame for beacons."""
         if poll:
             self.poll()
+        if self.held:
+            return False
         aps = self.autopilots
         controls = [self._decide(k) for k in range(self.n)]
         flying = np.array([ap.in_air for ap in aps], dtype=bool)
@@ -280,6 +314,9 @@ class Fleet:
             ap.observe(t, tuple(pl[k]), tuple(vl[k]), el[k], pw[k], dt)  # type: ignore[arg-type]
         for ep in self.endpoints:
             ep.tick(t)
+        if self.radio is not None:
+            self.radio.after_step()
+        return True
 
     def _kinematics(
         self, controls: list[tuple[float, ...]], noise: np.ndarray | None
@@ -349,10 +386,48 @@ class Fleet:
             ap.control = ap.safe_hold_control()
             return ap.control
 
-    def run_for(self, sim_s: float) -> None:
-        """Lockstep: advance simulated time by sim_s (whole physics steps)."""
-        for _ in range(max(1, round(sim_s / self.dt))):
-            self.tick()
+    def run_for(self, sim_s: float, radio_wait_s: float = 0.0) -> float:
+        """Lockstep: advance simulated time by sim_s (whole physics steps); returns the
+        simulated seconds actually advanced.
+
+        With a lockstep radio, time stops at a frame start until every UAV has beaconed: each
+        time that happens run_for waits up to radio_wait_s wall seconds for the beacons
+        (`await_radio`) and returns early if the frame is still held (`fleet.held`; the
+        default 0 returns at once). Without a radio it never returns early."""
+        t0 = self.t
+        steps, done = max(1, round(sim_s / self.dt)), 0
+        while done < steps:
+            if self.tick():
+                done += 1
+            elif not self.await_radio(radio_wait_s):
+                break
+        return self.t - t0
+
+    def await_radio(self, timeout_s: float) -> bool:
+        """Lockstep: answer the vehicles and radios (time does not move) until the held radio
+        frame resolves or timeout_s wall seconds pass; True when it is no longer held."""
+        if not self.held:
+            return True
+        deadline = time.monotonic() + timeout_s
+        sel = selectors.DefaultSelector()
+        for ep in self.endpoints:
+            for link in ep.links:
+                sel.register(link.sock, selectors.EVENT_READ)
+        assert self.radio is not None
+        for sock in self.radio.endpoint.sockets:
+            sel.register(sock, selectors.EVENT_READ)
+        try:
+            while self.held:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                if sel.select(timeout=min(left, 0.05)):
+                    self.poll()
+                elif self.radio is not None:
+                    self.radio.endpoint.tick()  # heartbeats
+        finally:
+            sel.close()
+        return not self.held
 
     def run_realtime(
         self,
@@ -365,19 +440,27 @@ class Fleet:
 
         `on_tick(fleet)` runs after every physics step (a mission driver can hand the vehicle
         state, `fleet.pos` / `fleet.vel` in the area's NED frame, to the world model there).
+        A hosted radio must be a real-time one (`FleetRadioConfig(lockstep=False)`): its
+        sockets are in the same selector, it is ticked every physics step.
         """
+        radio = self.radio
+        if radio is not None and radio.config.lockstep:
+            raise FleetError(
+                "run_realtime needs a real-time radio: FleetRadioConfig(lockstep=False)"
+            )
         sel = selectors.DefaultSelector()
         for ep in self.endpoints:
             for link in ep.links:
                 sel.register(link.sock, selectors.EVENT_READ, ep)
+        if radio is not None:
+            for sock in radio.endpoint.sockets:
+                sel.register(sock, selectors.EVENT_READ, None)
         try:
             while not should_stop():
                 due = self.t + self.dt
                 delay = clock.wall_delay_until(due)
                 if delay > 0:
-                    for key, _ in sel.select(timeout=min(delay, max_wait_s)):
-                        ep = key.data
-                        self.stats.messages_in += ep.poll(self.t)
+                    self._poll_ready(sel.select(timeout=min(delay, max_wait_s)))
                     continue
                 lag = clock.now() - due
                 if lag > self.dt:
@@ -385,8 +468,7 @@ class Fleet:
                     self.stats.max_lag_s = max(self.stats.max_lag_s, lag)
                 # behind by several steps (high speed-up): catch up in a burst, polling once
                 burst = min(MAX_BURST, 1 + int(lag / self.dt)) if lag > 0 else 1
-                for key, _ in sel.select(timeout=0):  # one syscall instead of a recv per link
-                    self.stats.messages_in += key.data.poll(self.t)
+                self._poll_ready(sel.select(timeout=0))  # one syscall, not a recv per link
                 for _ in range(burst):
                     self.tick(poll=False)
                     if on_tick is not None:
@@ -397,7 +479,26 @@ class Fleet:
         finally:
             sel.close()
 
+    def _poll_ready(self, ready: list[tuple[selectors.SelectorKey, int]]) -> None:
+        radio = False
+        for key, _ in ready:
+            if key.data is None:
+                radio = True
+            else:
+                self.stats.messages_in += key.data.poll(self.t)
+        if radio and self.radio is not None:
+            self.radio.poll()
+
     def close(self) -> None:
+        """Close every link and the radios (the radio's records file is written here if
+        configured), flush and close the tlogs."""
+        try:
+            if self.radio is not None:
+                self.radio.close()
+        finally:
+            self._close_vehicles()
+
+    def _close_vehicles(self) -> None:
         for ep in self.endpoints:
             for link in ep.links:
                 link.close()

@@ -5,7 +5,11 @@ listens on api_base_port+40+k; its GCS link goes to gcs_port and listens on
 gcs_port+4020+k (the PX4 SITL layout: 14540+k / 14580+k, 14550 / 18570+k).
 With --lockstep, simulated time only moves when a client says so, over a
 small text protocol on the control port (UDP): "step SECONDS" -> "ok T",
-"time" -> "ok T", "quit" -> "bye".
+"time" -> "ok T", "quit" -> "bye"; with --radio a step stops at a radio frame that
+still waits for beacons after --radio-wait-s wall seconds: "held T".
+With --radio the same process also serves each UAV's sensor radio (system id 1+k,
+component 158) on 127.0.0.1:(radio_base_port+k) (docs/radio.md); --records PATH
+writes the frame records (JSON lines) when the episode ends and at exit.
 """
 
 from __future__ import annotations
@@ -21,8 +25,13 @@ from types import FrameType
 from scenarios import ScenarioError, load_scenario
 from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig, FleetError
+from sitl.fleet_radio import FleetRadioConfig
+from sitl.radio.endpoint import DEFAULT_BASE_PORT
 
 MAX_LOCKSTEP_STEP_S = 3600.0
+RADIO_WAIT_S = 5.0
+"""Lockstep with --radio: wall seconds a `step` waits at a frame for the beacons before it
+answers `held T` (--radio-wait-s)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -72,6 +81,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="stop after this many simulated seconds (default: run until stopped)",
     )
+    parser.add_argument(
+        "--radio",
+        action="store_true",
+        help="also serve each UAV's sensor radio (component 158) on radio_base_port + k",
+    )
+    parser.add_argument(
+        "--radio-base-port",
+        type=int,
+        default=DEFAULT_BASE_PORT,
+        help=f"radio k listens on 127.0.0.1:this + k (default {DEFAULT_BASE_PORT}; 0: any)",
+    )
+    parser.add_argument(
+        "--radio-start",
+        choices=("airborne", "now"),
+        default="airborne",
+        help="start the radio episode once every vehicle is airborne at fleet.altitude_m "
+        "(default), or at once",
+    )
+    parser.add_argument(
+        "--radio-seed",
+        type=int,
+        default=None,
+        help="the radio episode's seed (default: the scenario's run.seed)",
+    )
+    parser.add_argument(
+        "--radio-wait-s",
+        type=float,
+        default=RADIO_WAIT_S,
+        help="lockstep: wall seconds a 'step' waits at a radio frame for every UAV's beacon "
+        f"before it answers 'held T' (default {RADIO_WAIT_S:g})",
+    )
+    parser.add_argument(
+        "--records",
+        default=None,
+        help="write the radio's frame records here (JSON lines) when the episode ends and "
+        "at exit (needs --radio)",
+    )
 
 
 def _error(msg: str) -> int:
@@ -116,9 +162,28 @@ def _run(args: argparse.Namespace) -> int:
         port = getattr(args, name)
         if port is not None and not 1 <= port <= 65535:
             return _error(f"--{name.replace('_', '-')} must be a UDP port (1-65535), got {port}")
+    if not args.radio_wait_s >= 0:
+        return _error(f"--radio-wait-s must be >= 0, got {args.radio_wait_s}")
+    if args.records is not None and not args.radio:
+        return _error("--records needs --radio")
+    radio = None
+    if args.radio:
+        last = args.radio_base_port + scenario.fleet.count - 1
+        if args.radio_base_port != 0 and not (1 <= args.radio_base_port and last <= 65535):
+            return _error(
+                f"--radio-base-port must leave room for {scenario.fleet.count} UDP ports "
+                f"(1-65535) or be 0, got {args.radio_base_port}"
+            )
+        radio = FleetRadioConfig(
+            base_port=args.radio_base_port,
+            lockstep=args.lockstep,
+            start=args.radio_start,
+            seed=args.radio_seed,
+            records_path=Path(args.records) if args.records is not None else None,
+        )
     try:
         config = _config(args, scenario)
-        fleet = Fleet(scenario, config)
+        fleet = Fleet(scenario, config, radio=radio)
     except (FleetError, OSError, ValueError) as exc:
         return _error(str(exc))
     stop = threading.Event()
@@ -138,9 +203,24 @@ def _run(args: argparse.Namespace) -> int:
             + (f"; tlogs in {config.tlog_dir}" if config.tlog_dir else ""),
             flush=True,
         )
+        if fleet.radio is not None:
+            ports = " ".join(f"{h}:{p}" for h, p in fleet.radio.addresses)
+            when = (
+                "now"
+                if args.radio_start == "now"
+                else f"once every vehicle is airborne at {scenario.fleet.altitude_m:g} m"
+            )
+            print(
+                f"uasnet sitl: sensor radio ports {ports} (component 158); episode of "
+                f"{scenario.frames} frames, seed {fleet.radio.seed}, starts {when}"
+                + (f"; records -> {args.records}" if args.records else ""),
+                flush=True,
+            )
         if args.lockstep:
             port = args.control_port if args.control_port is not None else api - 1
-            _serve_lockstep(fleet, config.bind_address, port, stop, args.duration)
+            _serve_lockstep(
+                fleet, config.bind_address, port, stop, args.duration, args.radio_wait_s
+            )
         else:
             clock = ScaledClock(speedup)
             limit = args.duration
@@ -149,18 +229,42 @@ def _run(args: argparse.Namespace) -> int:
                 return stop.is_set() or (limit is not None and fleet.t >= limit)
 
             fleet.run_realtime(clock, should_stop)
-    except OSError as exc:
+    except (OSError, FleetError) as exc:
+        _close(fleet)
         return _error(str(exc))
+    except BaseException:
+        _close(fleet)
+        raise
     finally:
-        fleet.close()
         for s, h in old.items():
             signal.signal(s, h)
-    print(f"uasnet sitl: stopped at t = {fleet.t:.2f} s simulated", flush=True)
+    try:
+        fleet.close()  # writes the radio's records, if asked for
+    except OSError as exc:
+        return _error(f"cannot write the frame records: {exc}")
+    radio_note = ""
+    if fleet.radio is not None:
+        radio_note = f"; radio: {len(fleet.radio.records)} frame(s) resolved"
+        if args.records:
+            radio_note += f", records in {args.records}"
+    print(f"uasnet sitl: stopped at t = {fleet.t:.2f} s simulated{radio_note}", flush=True)
     return 0
 
 
+def _close(fleet: Fleet) -> None:
+    try:
+        fleet.close()
+    except OSError as exc:
+        print(f"error: cannot write the frame records: {exc}", file=sys.stderr, flush=True)
+
+
 def _serve_lockstep(
-    fleet: Fleet, bind: str, port: int, stop: threading.Event, duration: float | None
+    fleet: Fleet,
+    bind: str,
+    port: int,
+    stop: threading.Event,
+    duration: float | None,
+    radio_wait_s: float = RADIO_WAIT_S,
 ) -> None:
     ctl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -184,7 +288,7 @@ def _serve_lockstep(
                 continue
             except OSError:
                 continue
-            reply = _control(fleet, data.decode(errors="replace").strip(), stop)
+            reply = _control(fleet, data.decode(errors="replace").strip(), stop, radio_wait_s)
             try:
                 ctl.sendto(reply.encode(), addr)
             except OSError:
@@ -193,7 +297,9 @@ def _serve_lockstep(
         ctl.close()
 
 
-def _control(fleet: Fleet, line: str, stop: threading.Event) -> str:
+def _control(
+    fleet: Fleet, line: str, stop: threading.Event, radio_wait_s: float = RADIO_WAIT_S
+) -> str:
     parts = line.split()
     if not parts:
         return "error empty command"
@@ -209,8 +315,11 @@ def _control(fleet: Fleet, line: str, stop: threading.Event) -> str:
             return "error step needs a number of seconds"
         if not 0 < seconds <= MAX_LOCKSTEP_STEP_S:
             return f"error step must be in (0, {MAX_LOCKSTEP_STEP_S:g}] seconds"
-        fleet.run_for(seconds)
-        return f"ok {fleet.t:.6f}"
+        steps = max(1, round(seconds / fleet.dt))
+        advanced = fleet.run_for(seconds, radio_wait_s=radio_wait_s)
+        # stopped early at a radio frame still waiting for beacons after radio_wait_s
+        early = advanced < (steps - 0.5) * fleet.dt
+        return f"{'held' if early else 'ok'} {fleet.t:.6f}"
     return f"error unknown command {parts[0]!r}"
 
 
