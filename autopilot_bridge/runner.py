@@ -24,7 +24,7 @@ from autopilot_bridge.clock import Clock
 from autopilot_bridge.errors import BridgeError, LinkLost, OffboardError
 from autopilot_bridge.knowledge import Knowledge
 from autopilot_bridge.offboard import OffboardState
-from autopilot_bridge.radio import BeaconArgs, RadioClient, Survey
+from autopilot_bridge.radio import BeaconArgs, RadioClient, ScanReport, Survey
 from autopilot_bridge.vehicle import Vehicle
 
 
@@ -48,6 +48,9 @@ class RunnerOptions:
 @dataclass
 class RunReport:
     frames: int = 0
+    """Frames this companion decided in."""
+    missed: int = 0
+    """Frames that had begun and gone before it could decide (real time only)."""
     deliveries: int = 0
     packets: int = 0
     outcomes: dict[str, int] = field(default_factory=dict)
@@ -192,7 +195,9 @@ class CompanionRunner:
         self.session.start()
 
     def wait_scan(self, frame: int) -> Any:
-        deadline = self.clock.now() + self.opt.frame_timeout_s
+        # frame 0 starts once every vehicle of the fleet is airborne: wait as for a takeoff
+        limit = self.opt.takeoff_timeout_s if frame == 0 else self.opt.frame_timeout_s
+        deadline = self.clock.now() + limit
         while True:
             scan = self.radio.scan(frame, timeout_s=1.0 / self.opt.control_hz)
             if scan is not None:
@@ -200,14 +205,14 @@ class CompanionRunner:
             self.refresh()
             if self.clock.now() > deadline:
                 raise RunnerError(
-                    f"UAV {self.uav}: no scan of frame {frame} from the radio within "
-                    f"{self.opt.frame_timeout_s:g} s"
+                    f"UAV {self.uav}: no scan of frame {frame} from the radio within {limit:g} s"
                 )
 
     def fly_frames(self, knowledge: Knowledge) -> None:
         frame = 0
         while frame < self.sc.frames:
             scan = self.wait_scan(frame)
+            self.report.missed += scan.frame - frame
             pos, vel = self.own_state()
             wp = -1 if self.loop is None else int(self.wp_index)
             wp_ne = None if self.loop is None else self.loop[wp]
@@ -237,6 +242,17 @@ class CompanionRunner:
             })  # fmt: skip
             frame = scan.frame + 1
 
+    def warm_up(self, knowledge: Knowledge) -> None:
+        """One decision on an empty frame before the flight: the first call may import and
+        compile a lot, and must not make the first real frame miss its beacon window."""
+        j = knowledge.n_sensor
+        blank = ScanReport(
+            0, 0.0, np.full(j, -np.inf), np.zeros(j, dtype=bool), np.full(j, -200.0),
+            np.zeros(j), np.zeros(2), np.zeros(j),
+        )  # fmt: skip
+        self.policy.reset(self.sc.run.seed)
+        self.policy.act(knowledge.observation(blank, np.zeros(3), np.zeros(3)))
+
     def finish(self) -> None:
         if self.session is None:
             return
@@ -253,6 +269,7 @@ class CompanionRunner:
             )
         check_survey(survey, self.sc, self.uav)
         knowledge = Knowledge(survey)
+        self.warm_up(knowledge)
         self.policy.reset(self.sc.run.seed)
         try:
             self.take_off()
