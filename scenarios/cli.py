@@ -48,6 +48,12 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _mission_run(args: argparse.Namespace) -> int:
+    from policies.cli_mission import run_mission
+
+    return run_mission(args)
+
+
 def _companion(args: argparse.Namespace) -> int:
     from autopilot_bridge.companion_cli import run_companion
 
@@ -94,6 +100,14 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seed", type=int, default=0)
     sw.add_argument("--out", default="results/sweep")
     sw.set_defaults(func=_sweep)
+
+    mission = sub.add_parser("mission", help="SITL missions")
+    mission_sub = mission.add_subparsers(dest="mission_command", required=True, metavar="ACTION")
+    mrun = mission_sub.add_parser("run", help="fly a scenario: fleet + one companion per UAV")
+    from policies.cli_mission import add_arguments as mission_arguments
+
+    mission_arguments(mrun)
+    mrun.set_defaults(func=_mission_run)
 
     comp = sub.add_parser("companion", help="fly one UAV with a policy (companion computer)")
     from autopilot_bridge.companion_cli import add_arguments as companion_arguments

@@ -62,6 +62,8 @@ class FrameResult:
     transmissions: I64
     failed_packets: I64
     """Packets those failed transmissions carried (they stay queued: ARQ)."""
+    queued: I64
+    """Packets in all queues at the end of the frame (after arrivals)."""
     collisions: I64
     energy_outages: I64
     sensor_energy_j: F
@@ -304,6 +306,7 @@ class World:
         return FrameResult(
             overflow=overflow,
             generated=generated,
+            queued=self.queue.sum(axis=1),
             aoi_mean_s=aoi.mean(axis=1),
             aoi_max_s=aoi.max(axis=1),
             uav_energy_j=np.zeros(self.batch),

@@ -172,6 +172,7 @@ class RefFrame:
     delivered: int
     transmissions: int
     failed_packets: int
+    queued: int
     collisions: int
     energy_outages: int
     sensor_energy_j: float
@@ -312,7 +313,7 @@ class ReferenceWorld:
         t = self.t
         if sc.problem is Problem.AOI:
             modulation = [sc.aoi_modulation] * I
-        out = RefFrame(0, 0, 0, 0, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, [IDLE] * I, [0] * I)
+        out = RefFrame(0, 0, 0, 0, 0, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, [IDLE] * I, [0] * I)
 
         # 2. beacons: every in-range beacon is a visit; the lowest-index UAV is answered
         answered: dict[int, int] = {}
@@ -387,6 +388,7 @@ class ReferenceWorld:
                     s.queue += 1
             if uu[self.J + s.index] < cfg.lambda_energy:
                 s.battery = min(cfg.battery_levels, s.battery + 1)
+        out.queued = sum(s.queue for s in self.sensors)
 
         # 5. AoI at the end of the data slot
         ages = [t + self.ch.slot_s - s.t_gen for s in self.sensors]

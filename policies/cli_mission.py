@@ -1,0 +1,84 @@
+"""`uasnet mission run`: fly a scenario in the SITL with one companion process per UAV."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from policies.mission import MissionPorts, episode_log, fly_mission, mission_metrics
+from policies.plots import plot_costs, plot_trajectories
+from scenarios.errors import UserError
+from scenarios.files import versions, write_json, write_text
+from scenarios.loader import dump_resolved, load_scenario
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario YAML file (or a shipped name such as demo)")
+    p.add_argument(
+        "--speedup", type=float, help="simulated seconds per wall second (default: run.speedup)"
+    )
+    p.add_argument("--lockstep", action="store_true", help="not supported for missions yet")
+    p.add_argument("--policy", help="one policy for every UAV (default: the scenario's)")
+    p.add_argument("--out", help="results folder (default: run.output_dir)")
+    p.add_argument(
+        "--api-base-port", type=int, help="vehicle k's API link port base (default: scenario)"
+    )
+    p.add_argument("--gcs-port", type=int, help="GCS link port (default: scenario)")
+    p.add_argument("--radio-base-port", type=int, default=24600, help="radio k listens here + k")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")  # fmt: skip
+
+
+def run_mission(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    if args.lockstep:
+        raise UserError(
+            "--lockstep missions are not supported yet (the companions run on wall-clock time); "
+            "use --speedup, or `uasnet eval` for deterministic in-process runs"
+        )
+    speedup = args.speedup if args.speedup is not None else scenario.run.speedup
+    if not speedup > 0:
+        raise UserError(f"--speedup must be positive, got {speedup}")
+    out = Path(args.out if args.out is not None else scenario.run.output_dir)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    net = scenario.network
+    ports = MissionPorts(
+        api_base=args.api_base_port or net.api_base_port,
+        gcs=args.gcs_port or net.gcs_port,
+        radio_base=args.radio_base_port,
+    )
+    policy = args.policy or scenario.policy.default
+    outcome = fly_mission(args.scenario, scenario, out, speedup, args.policy, ports,
+                          progress=not args.quiet)  # fmt: skip
+    log = episode_log(scenario, outcome, out, policy)
+    metrics = {
+        "scenario": scenario.name,
+        "problem": scenario.problem.value,
+        "policy": policy,
+        "seed": scenario.run.seed,
+        **mission_metrics(log, outcome, speedup),
+        "resolved_scenario": scenario.model_dump(mode="json"),
+        "versions": versions(),
+    }
+    write_json(out / "metrics.json", metrics)
+    write_text(out / "scenario.yaml", dump_resolved(scenario))
+    if log.per_frame["generated"].shape[1]:
+        plot_trajectories(log, scenario, out / "trajectories.png")
+        plot_costs(log, scenario, out / "cost.png", f"{policy} (SITL mission)")
+    failed = metrics["mission"]["failed_companions"]
+    if not args.quiet:
+        m = metrics["mission"]
+        frames = m["frames_recorded"]
+        line = f"{scenario.name} / {policy}: SITL mission, {frames} frames at x{speedup:g}"
+        if "packet_loss" in metrics:
+            pl, aoi = metrics["packet_loss"], metrics["aoi"]
+            line += (f"\n  packet loss {pl['total']:.0f} (fading {pl['fading']:.0f}, overflow "
+                     f"{pl['overflow']:.0f}); AoI mean {aoi['mean_s']:.2f} s")  # fmt: skip
+        if failed:
+            line += f"\n  companions that failed: {failed} (see {out}/logs)"
+        sys.stdout.write(line + f"\n  wrote {out}/metrics.json, plots, tlogs/, decisions/\n")
+    if outcome.interrupted:
+        return 130
+    return 1 if failed else 0

@@ -1,0 +1,215 @@
+"""`uasnet mission run`: a SITL mission wired at the process level, as on real hardware.
+
+One process serves the fleet and its sensor radios (`uasnet sitl serve --radio`), one
+companion process per UAV flies its vehicle with its policy (`uasnet companion`), all
+talking MAVLink over loopback UDP. The fleet's frame records (every frame's actions and
+costs, from the very world model `uasnet eval` steps) and the companions' decision logs
+become the same metrics.json and plots as `uasnet eval`, plus the tlogs.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from policies.evaluate import SUM_FIELDS, EpisodeLog, summarise
+from scenarios.errors import UserError
+from scenarios.schema import Scenario
+from sitl.field import sensor_positions
+from sitl.trajectories import waypoints
+
+CLI = [sys.executable, "-m", "scenarios.cli"]
+
+
+@dataclass(frozen=True)
+class MissionPorts:
+    api_base: int = 14540
+    gcs: int = 14550
+    radio_base: int = 24600
+
+
+@dataclass
+class CompanionProcess:
+    uav: int
+    proc: subprocess.Popen[bytes]
+    log_path: Path
+    decisions_path: Path
+    exit_code: int | None = None
+
+
+@dataclass
+class MissionOutcome:
+    records: list[Any] = field(default_factory=list)
+    companions: list[dict[str, Any]] = field(default_factory=list)
+    interrupted: bool = False
+    fleet_exit_code: int | None = None
+
+
+def _spawn(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("wb") as fh:
+        return subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+
+
+def _tail(path: Path, n: int = 6) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").splitlines()[-n:])
+    except OSError:
+        return ""
+
+
+def _stop(proc: subprocess.Popen[bytes], sig: int, wait_s: float) -> int:
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout=wait_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
+    return int(proc.returncode)
+
+
+def _count_lines(path: Path) -> int:
+    for p in (path, path.with_name(path.name + ".partial")):
+        try:
+            return sum(1 for _ in p.open("rb"))
+        except OSError:
+            continue
+    return 0
+
+
+def fly_mission(
+    scenario_path: str,
+    scenario: Scenario,
+    out: Path,
+    speedup: float,
+    policy: str | None,
+    ports: MissionPorts,
+    progress: bool = True,
+) -> MissionOutcome:
+    """Start the fleet and the companions, wait for the mission, stop everything cleanly."""
+    from sitl.fleet_radio import read_records
+
+    n = scenario.fleet.count
+    records_path = out / "records.jsonl"
+    records_path.unlink(missing_ok=True)
+    fleet_log = out / "logs" / "fleet.log"
+    fleet = _spawn(
+        [*CLI, "sitl", "serve", scenario_path, "--radio", "--speedup", str(speedup),
+         "--api-base-port", str(ports.api_base), "--gcs-port", str(ports.gcs),
+         "--radio-base-port", str(ports.radio_base), "--tlog-dir", str(out / "tlogs"),
+         "--records", str(records_path)],
+        fleet_log,
+    )  # fmt: skip
+    outcome = MissionOutcome()
+    companions: list[CompanionProcess] = []
+    try:
+        deadline = time.monotonic() + 30.0
+        while "sensor radio ports" not in _tail(fleet_log, 50):
+            if fleet.poll() is not None:
+                raise UserError(f"the SITL fleet did not start:\n{_tail(fleet_log)}")
+            if time.monotonic() > deadline:
+                raise UserError(f"the SITL fleet did not come up in 30 s:\n{_tail(fleet_log)}")
+            time.sleep(0.05)
+        for k in range(n):
+            log = out / "logs" / f"companion_{k}.log"
+            decisions = out / "decisions" / f"uav_{k}.jsonl"
+            cmd = [*CLI, "companion", "--connect", f"udpin://127.0.0.1:{ports.api_base + k}",
+                   "--radio", f"udpout://127.0.0.1:{ports.radio_base + k}",
+                   "--scenario", scenario_path, "--uav", str(k), "--speedup", str(speedup),
+                   "--log", str(decisions)]  # fmt: skip
+            if policy is not None:
+                cmd += ["--policy", policy]
+            companions.append(CompanionProcess(k, _spawn(cmd, log), log, decisions))
+        climb_s = scenario.fleet.altitude_m / scenario.fleet.limits.v_up_max_m_s
+        budget = (climb_s + scenario.time.duration_s + 60.0) / speedup + 60.0
+        deadline = time.monotonic() + budget
+        bar = tqdm(total=scenario.frames, desc=f"mission {scenario.name}", unit="frame",
+                   disable=not progress, leave=False)  # fmt: skip
+        with bar:
+            while any(c.proc.poll() is None for c in companions):
+                done = max(_count_lines(c.decisions_path) for c in companions)
+                bar.update(max(0, done - bar.n))
+                if fleet.poll() is not None:
+                    raise UserError(f"the SITL fleet stopped mid-mission:\n{_tail(fleet_log)}")
+                if time.monotonic() > deadline:
+                    raise UserError(f"the mission did not end within {budget:.0f} s")
+                time.sleep(0.1)
+    except KeyboardInterrupt:
+        outcome.interrupted = True
+    finally:
+        for c in companions:  # Ctrl-C: a companion stops; its vehicle's failsafe takes over
+            c.exit_code = _stop(c.proc, signal.SIGINT, 5.0)
+        outcome.fleet_exit_code = _stop(fleet, signal.SIGTERM, 15.0)
+    for c in companions:
+        outcome.companions.append(
+            {"uav": c.uav, "exit_code": c.exit_code, "log": str(c.log_path),
+             "decisions": str(c.decisions_path), "error": _tail(c.log_path, 2)
+             if c.exit_code else ""}
+        )  # fmt: skip
+    if records_path.exists():
+        outcome.records = read_records(records_path)
+    return outcome
+
+
+def episode_log(scenario: Scenario, outcome: MissionOutcome, out: Path, policy: str) -> EpisodeLog:
+    """The mission as one episode of `uasnet eval` (per-frame costs from the fleet's records,
+    tracks from the companions' decision logs)."""
+    import json
+
+    recs = outcome.records
+    frames = len(recs)
+    names = (*SUM_FIELDS, "aoi_mean_s", "aoi_max_s")
+    per_frame = {
+        nm: np.array([[float(np.asarray(getattr(r.result, nm))[0]) for r in recs]]).reshape(
+            1, frames
+        )
+        for nm in names
+    }
+    if frames:
+        first, last = recs[0].result, recs[-1].result
+        initial = int(first.queued[0] - first.generated[0] + first.delivered[0] + first.overflow[0])
+        final = int(last.queued[0])
+    else:
+        initial = final = 0
+    n = scenario.fleet.count
+    pos = np.full((1, scenario.frames + 1, n, 3), np.nan)
+    for c in outcome.companions:
+        path = Path(c["decisions"])
+        if not path.exists():
+            continue
+        for line in path.read_text().splitlines():
+            d = json.loads(line)
+            if 0 <= d["frame"] <= scenario.frames:
+                pos[0, d["frame"], c["uav"]] = d["position_ned_m"]
+    return EpisodeLog(
+        policy=policy,
+        seeds=[scenario.run.seed],
+        per_frame=per_frame,
+        initial_queued=np.array([initial]),
+        queued_at_end=np.array([final]),
+        positions_ned_m=pos,
+        sensor_ne_m=sensor_positions(scenario),
+        waypoints_ne_m=waypoints(scenario),
+    )
+
+
+def mission_metrics(log: EpisodeLog, outcome: MissionOutcome, speedup: float) -> dict[str, Any]:
+    metrics = summarise(log) if log.per_frame["generated"].shape[1] else {"episodes": 0}
+    metrics["mission"] = {
+        "speedup": speedup,
+        "frames_recorded": int(log.per_frame["generated"].shape[1]),
+        "interrupted": outcome.interrupted,
+        "fleet_exit_code": outcome.fleet_exit_code,
+        "companions": outcome.companions,
+        "failed_companions": [c["uav"] for c in outcome.companions if c["exit_code"]],
+    }
+    return metrics
