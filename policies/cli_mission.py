@@ -20,6 +20,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--lockstep", action="store_true", help="not supported for missions yet")
     p.add_argument("--policy", help="one policy for every UAV (default: the scenario's)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        help="run seed (default: run.seed); the world draws "
+        "what `uasnet eval --episodes 1 --seed S` draws",
+    )
     p.add_argument("--out", help="results folder (default: run.output_dir)")
     p.add_argument(
         "--api-base-port", type=int, help="vehicle k's API link port base (default: scenario)"
@@ -50,14 +56,15 @@ def run_mission(args: argparse.Namespace) -> int:
         radio_base=args.radio_base_port,
     )
     policy = args.policy or scenario.policy.default
+    seed = args.seed if args.seed is not None else scenario.run.seed
     outcome = fly_mission(args.scenario, scenario, out, speedup, args.policy, ports,
-                          progress=not args.quiet)  # fmt: skip
+                          progress=not args.quiet, seed=seed)  # fmt: skip
     log = episode_log(scenario, outcome, out, policy)
     metrics = {
         "scenario": scenario.name,
         "problem": scenario.problem.value,
         "policy": policy,
-        "seed": scenario.run.seed,
+        "seed": seed,
         **mission_metrics(log, outcome, speedup),
         "resolved_scenario": scenario.model_dump(mode="json"),
         "versions": versions(),

@@ -51,6 +51,7 @@ class MissionOutcome:
     companions: list[dict[str, Any]] = field(default_factory=list)
     interrupted: bool = False
     fleet_exit_code: int | None = None
+    world_seed: int = 0
 
 
 def _spawn(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -94,9 +95,17 @@ def fly_mission(
     policy: str | None,
     ports: MissionPorts,
     progress: bool = True,
+    seed: int | None = None,
 ) -> MissionOutcome:
-    """Start the fleet and the companions, wait for the mission, stop everything cleanly."""
+    """Start the fleet and the companions, wait for the mission, stop everything cleanly.
+
+    The world's seed is `uasnet eval`'s for its first episode with the same run seed
+    (episode_seeds(seed, 1)[0]), so a mission and `eval --episodes 1 --seed S` draw the same
+    arrivals, fading and harvests."""
+    from policies.evaluate import episode_seeds
     from sitl.fleet_radio import read_records
+
+    world_seed = episode_seeds(scenario.run.seed if seed is None else seed, 1)[0]
 
     n = scenario.fleet.count
     records_path = out / "records.jsonl"
@@ -106,10 +115,10 @@ def fly_mission(
         [*CLI, "sitl", "serve", scenario_path, "--radio", "--speedup", str(speedup),
          "--api-base-port", str(ports.api_base), "--gcs-port", str(ports.gcs),
          "--radio-base-port", str(ports.radio_base), "--tlog-dir", str(out / "tlogs"),
-         "--records", str(records_path)],
+         "--records", str(records_path), "--radio-seed", str(world_seed)],
         fleet_log,
     )  # fmt: skip
-    outcome = MissionOutcome()
+    outcome = MissionOutcome(world_seed=world_seed)
     companions: list[CompanionProcess] = []
     try:
         deadline = time.monotonic() + 30.0
@@ -192,7 +201,7 @@ def episode_log(scenario: Scenario, outcome: MissionOutcome, out: Path, policy: 
                 pos[0, d["frame"], c["uav"]] = d["position_ned_m"]
     return EpisodeLog(
         policy=policy,
-        seeds=[scenario.run.seed],
+        seeds=[outcome.world_seed],
         per_frame=per_frame,
         initial_queued=np.array([initial]),
         queued_at_end=np.array([final]),
