@@ -120,6 +120,11 @@ def fly_mission(
     )  # fmt: skip
     outcome = MissionOutcome(world_seed=world_seed)
     companions: list[CompanionProcess] = []
+
+    def terminate(signum: int, frame: object) -> None:  # SIGTERM: the same path as Ctrl-C
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, terminate)
     try:
         deadline = time.monotonic() + 30.0
         while "sensor radio ports" not in _tail(fleet_log, 50):
@@ -155,6 +160,7 @@ def fly_mission(
     except KeyboardInterrupt:
         outcome.interrupted = True
     finally:
+        signal.signal(signal.SIGTERM, previous)
         for c in companions:  # Ctrl-C: a companion stops; its vehicle's failsafe takes over
             c.exit_code = _stop(c.proc, signal.SIGINT, 5.0)
         outcome.fleet_exit_code = _stop(fleet, signal.SIGTERM, 15.0)
