@@ -21,7 +21,7 @@ from typing import IO, Any
 import numpy as np
 
 from autopilot_bridge.clock import Clock
-from autopilot_bridge.errors import BridgeError, LinkLost, OffboardError
+from autopilot_bridge.errors import BridgeError, LinkLost
 from autopilot_bridge.knowledge import Knowledge
 from autopilot_bridge.offboard import OffboardState
 from autopilot_bridge.radio import BeaconArgs, RadioClient, ScanReport, Survey
@@ -43,6 +43,9 @@ class RunnerOptions:
     """Longest wait for the next frame's scan before giving up (clock seconds)."""
     land_at_end: bool = True
     """Return and land after the last frame (else: hold)."""
+    link_recovery_s: float = 15.0
+    """After a link loss, how long to wait for the vehicle's heartbeat before giving up (the
+    vehicle's own failsafe holds, then returns and lands, meanwhile)."""
 
 
 @dataclass
@@ -53,6 +56,8 @@ class RunReport:
     """Frames that had begun and gone before it could decide (real time only)."""
     deliveries: int = 0
     packets: int = 0
+    link_losses: int = 0
+    """Link losses recovered from (the vehicle came back and control was resumed)."""
     outcomes: dict[str, int] = field(default_factory=dict)
     ended: str = ""
 
@@ -170,15 +175,32 @@ class CompanionRunner:
         return float(cmd[0]), float(cmd[1]), float(vz)
 
     def refresh(self) -> None:
+        """Recompute the motion command; raises OffboardError if the vehicle left OFFBOARD
+        (a pilot or a failsafe took over) and handles a lost link (`recover`)."""
         pos, _ = self.own_state()
         self.session.set_velocity(*self.motion_command(pos))
-        state = self.session.check()
-        if state is OffboardState.LINK_LOST:
-            raise LinkLost(f"UAV {self.uav}: the vehicle's heartbeat stopped")
-        if state is OffboardState.FAILSAFE:
-            raise OffboardError(
-                f"UAV {self.uav}: the vehicle left OFFBOARD ({self.session.reason})"
+        try:
+            self.session.check()
+        except LinkLost:
+            self.recover()
+
+    def recover(self) -> None:
+        """The vehicle's heartbeat stopped: keep the stream going and wait for it. If it comes
+        back still in OFFBOARD (PX4 resumes when the setpoints return within COM_FAIL_ACT_T)
+        carry on; if its failsafe took over, switch back to OFFBOARD; if it does not come back
+        within link_recovery_s, give up (its failsafe returns and lands it)."""
+        s = self.session
+        back = self.vehicle.wait_until(
+            lambda: s.state is not OffboardState.LINK_LOST, self.opt.link_recovery_s
+        )
+        if not back:
+            raise RunnerError(
+                f"UAV {self.uav}: the link to the vehicle did not come back within "
+                f"{self.opt.link_recovery_s:g} s; its failsafe returns and lands it"
             )
+        if s.state is OffboardState.FAILSAFE:
+            s.start()  # take control back from the failsafe
+        self.report.link_losses += 1
 
     # ------------------------------------------------------------------- flow
     def take_off(self) -> None:

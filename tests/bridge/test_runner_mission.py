@@ -4,7 +4,9 @@ real time x10, over loopback UDP."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import socket
 import threading
 from pathlib import Path
 
@@ -37,17 +39,34 @@ def short_demo(problem: str = "packet_loss"):
     return scenario_from_dict(data)
 
 
-def fly(sc, policy: str, tmp_path: Path, radio_sc=None):
-    import socket
-
-    base = None
-    for _ in range(50):  # a block of free UDP ports for the vehicles' API links
+@contextlib.contextmanager
+def socket_block(n: int):
+    """A base port with n consecutive UDP ports free on 127.0.0.1 (for the API links)."""
+    for _ in range(100):
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.bind(("127.0.0.1", 0))
-            cand = s.getsockname()[1]
-        if cand + sc.fleet.count < 65000:
-            base = cand
-            break
+            base = s.getsockname()[1]
+        if base + n >= 65000:
+            continue
+        socks = []
+        try:
+            for k in range(n):
+                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(t)
+                t.bind(("127.0.0.1", base + k))
+        except OSError:
+            continue
+        finally:
+            for t in socks:
+                t.close()
+        yield base
+        return
+    raise RuntimeError("no free block of UDP ports")
+
+
+def fly(sc, policy: str, tmp_path: Path, radio_sc=None):
+    with socket_block(sc.fleet.count) as base:
+        pass
     cfg = FleetConfig(api_base_port=base, api_local_base=0, gcs_link=False, seed=3)
     fleet = Fleet(radio_sc or sc, cfg, radio=FleetRadioConfig(base_port=0, lockstep=False))
     stop = threading.Event()
@@ -121,3 +140,65 @@ def test_a_radio_for_another_scenario_is_refused(tmp_path: Path) -> None:
     for exc in errors.values():
         assert isinstance(exc, RunnerError)
         assert "sensors: radio 12, scenario 30" in str(exc)
+
+
+def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
+    """Both directions of UAV 0's autopilot link drop for 4 simulated seconds: the vehicle's
+    failsafe holds, the companion sees the link go and come back, resumes OFFBOARD and flies
+    the rest of the mission."""
+    import time
+
+    data = short_demo().model_dump(mode="json")
+    data["time"]["duration_s"] = 25.0
+    data["fleet"]["count"] = 1
+    sc = scenario_from_dict(data)
+    with socket_block(1) as base:
+        pass
+    cfg = FleetConfig(api_base_port=base, api_local_base=0, gcs_link=False, seed=3)
+    fleet = Fleet(sc, cfg, radio=FleetRadioConfig(base_port=0, lockstep=False))
+    stop = threading.Event()
+    th = threading.Thread(
+        target=fleet.run_realtime, args=(ScaledClock(SPEEDUP), stop.is_set), daemon=True
+    )
+    result: dict[str, object] = {}
+
+    def companion() -> None:
+        clock = BridgeClock(SPEEDUP)
+        host, port = fleet.radio.addresses[0]
+        radio = RadioClient(f"udpout://{host}:{port}", sysid=1, clock=clock)
+        try:
+            with Vehicle.connect(f"udpin://127.0.0.1:{base}", timeout_s=20, clock=clock) as v:
+                runner = CompanionRunner(sc, 0, v, radio, load_policy("lqca", sc), clock,
+                                         DecisionLog(tmp_path / "uav0.jsonl"))  # fmt: skip
+                result["report"] = runner.run()
+        except Exception as exc:
+            result["error"] = exc
+        finally:
+            radio.close()
+
+    th.start()
+    w = threading.Thread(target=companion)
+    w.start()
+    try:
+        partial = tmp_path / "uav0.jsonl.partial"
+        t0 = time.monotonic()
+        while not (partial.exists() and len(partial.read_text().splitlines()) >= 5):
+            assert time.monotonic() - t0 < 60, "the mission never got going"
+            time.sleep(0.02)
+        link = fleet.endpoints[0].links[0]
+        send, receive = link.send, link.receive
+        link.send = lambda msg: None
+        link.receive = lambda now: (receive(now), [])[1]
+        time.sleep(4.0 / SPEEDUP)
+        mode_during = fleet.autopilots[0].mode.name
+        link.send, link.receive = send, receive
+        w.join(timeout=90)
+    finally:
+        stop.set()
+        th.join(timeout=10)
+        fleet.close()
+    assert "error" not in result, result
+    rep = result["report"]
+    assert mode_during == "AUTO_LOITER"  # the vehicle's own failsafe held it
+    assert rep.link_losses == 1 and rep.ended == "completed"
+    assert rep.frames + rep.missed == sc.frames
