@@ -68,3 +68,28 @@ def random_action(
     velocity = rng.uniform(-35.0, 35.0, (B, I, 2))
     velocity[rng.random((B, I)) < 0.1] = 0.0
     return Action(sensor=sensor, modulation=modulation, speed_m_s=speed, velocity_ne_m_s=velocity)
+
+
+def free_udp_block(n: int, attempts: int = 100) -> int:
+    """A base port with n consecutive UDP ports free on 127.0.0.1 (probed, then released)."""
+    import socket
+
+    for _ in range(attempts):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            base = int(s.getsockname()[1])
+        if base + n >= 65000:
+            continue
+        socks = []
+        try:
+            for k in range(n):
+                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(t)
+                t.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for t in socks:
+                t.close()
+    raise RuntimeError("no free block of UDP ports on 127.0.0.1")

@@ -4,7 +4,6 @@ processes over loopback UDP, metrics with the keys of `uasnet eval`, tlogs, deci
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -12,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import ROOT
+from tests.helpers import free_udp_block
 
 pytestmark = pytest.mark.timeout(180)
 SHORT = """
@@ -26,36 +26,14 @@ run: {seed: 1}
 """
 
 
-def free_block(n: int) -> int:
-    for _ in range(100):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = s.getsockname()[1]
-        if base + n >= 65000:
-            continue
-        socks = []
-        try:
-            for k in range(n):
-                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(t)
-                t.bind(("127.0.0.1", base + k))
-            return base
-        except OSError:
-            continue
-        finally:
-            for t in socks:
-                t.close()
-    raise RuntimeError("no free port block")
-
-
 def test_mission_run_writes_metrics_logs_and_tlogs(tmp_path: Path) -> None:
     scen = tmp_path / "short.yaml"
     scen.write_text(SHORT)
     out = tmp_path / "out"
-    api, radio = free_block(3), free_block(3)
+    api, radio = free_udp_block(3), free_udp_block(3)
     run = subprocess.run(
         [sys.executable, "-m", "scenarios.cli", "mission", "run", str(scen), "--speedup", "10",
-         "--out", str(out), "--api-base-port", str(api), "--gcs-port", str(free_block(1)),
+         "--out", str(out), "--api-base-port", str(api), "--gcs-port", str(free_udp_block(1)),
          "--radio-base-port", str(radio), "--quiet"],
         capture_output=True, text=True, timeout=170, cwd=ROOT,
     )  # fmt: skip
@@ -109,10 +87,10 @@ def _start_mission(tmp_path: Path, duration_s: float) -> tuple[subprocess.Popen,
     scen = tmp_path / "short.yaml"
     scen.write_text(SHORT.replace("duration_s: 12", f"duration_s: {duration_s}"))
     out = tmp_path / "out"
-    api, radio = free_block(3), free_block(3)
+    api, radio = free_udp_block(3), free_udp_block(3)
     proc = subprocess.Popen(
         [sys.executable, "-m", "scenarios.cli", "mission", "run", str(scen), "--speedup", "10",
-         "--out", str(out), "--api-base-port", str(api), "--gcs-port", str(free_block(1)),
+         "--out", str(out), "--api-base-port", str(api), "--gcs-port", str(free_udp_block(1)),
          "--radio-base-port", str(radio), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
     )  # fmt: skip

@@ -4,9 +4,7 @@ real time x10, over loopback UDP."""
 
 from __future__ import annotations
 
-import contextlib
 import json
-import socket
 import threading
 from pathlib import Path
 
@@ -22,6 +20,7 @@ from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig
 from sitl.fleet_radio import FleetRadioConfig
 from tests.conftest import SCENARIO_DIR
+from tests.helpers import free_udp_block
 
 SPEEDUP = 10.0
 pytestmark = pytest.mark.timeout(120)
@@ -39,34 +38,8 @@ def short_demo(problem: str = "packet_loss"):
     return scenario_from_dict(data)
 
 
-@contextlib.contextmanager
-def socket_block(n: int):
-    """A base port with n consecutive UDP ports free on 127.0.0.1 (for the API links)."""
-    for _ in range(100):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = s.getsockname()[1]
-        if base + n >= 65000:
-            continue
-        socks = []
-        try:
-            for k in range(n):
-                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(t)
-                t.bind(("127.0.0.1", base + k))
-        except OSError:
-            continue
-        finally:
-            for t in socks:
-                t.close()
-        yield base
-        return
-    raise RuntimeError("no free block of UDP ports")
-
-
 def fly(sc, policy: str, tmp_path: Path, radio_sc=None):
-    with socket_block(sc.fleet.count) as base:
-        pass
+    base = free_udp_block(sc.fleet.count)
     cfg = FleetConfig(api_base_port=base, api_local_base=0, gcs_link=False, seed=3)
     fleet = Fleet(radio_sc or sc, cfg, radio=FleetRadioConfig(base_port=0, lockstep=False))
     stop = threading.Event()
@@ -152,8 +125,7 @@ def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
     data["time"]["duration_s"] = 25.0
     data["fleet"]["count"] = 1
     sc = scenario_from_dict(data)
-    with socket_block(1) as base:
-        pass
+    base = free_udp_block(1)
     cfg = FleetConfig(api_base_port=base, api_local_base=0, gcs_link=False, seed=3)
     fleet = Fleet(sc, cfg, radio=FleetRadioConfig(base_port=0, lockstep=False))
     stop = threading.Event()
