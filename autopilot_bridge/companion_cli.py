@@ -6,11 +6,6 @@ import argparse
 import sys
 from typing import Any
 
-from autopilot_bridge.errors import BridgeError
-from autopilot_bridge.radio import RadioClient
-from autopilot_bridge.runner import CompanionRunner, DecisionLog, RunnerOptions, speedup_clock
-from autopilot_bridge.vehicle import Vehicle
-
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
@@ -34,6 +29,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_companion(scenario: Any, args: argparse.Namespace) -> int:
+    # imported here: building the `uasnet` parser must not load pymavlink, filterpy, ...
+    from autopilot_bridge.errors import BridgeError
+    from autopilot_bridge.radio import RadioClient
+    from autopilot_bridge.runner import (
+        CompanionRunner,
+        DecisionLog,
+        RunnerOptions,
+        speedup_clock,
+    )
+    from autopilot_bridge.vehicle import Vehicle
     from policies.runtime import PolicyError, load_policy
 
     if not 0 <= args.uav < scenario.fleet.count:

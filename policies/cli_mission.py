@@ -6,8 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from policies.mission import MissionPorts, episode_log, fly_mission, mission_metrics
-from policies.plots import plot_costs, plot_trajectories
 from scenarios.errors import UserError
 from scenarios.files import versions, write_json, write_text
 from scenarios.loader import dump_resolved, load_scenario
@@ -36,6 +34,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_mission(args: argparse.Namespace) -> int:
+    # imported here: building the `uasnet` parser must not load matplotlib, tqdm, ...
+    from policies.mission import MissionPorts, episode_log, fly_mission, mission_metrics
+    from policies.plots import plot_costs, plot_trajectories
+
     scenario = load_scenario(args.scenario)
     if args.lockstep:
         raise UserError(
