@@ -88,7 +88,8 @@ def test_track_at_10x_matches_1x(realtime) -> None:
         ),
         np.abs(np.interp(t, a[:, 0], a[:, 3]) - np.interp(t, b[:, 0], b[:, 3])),
     ]
-    assert float(np.max(err[0])) < 0.5 and float(np.max(err[1])) < 0.5
+    worst = (float(np.max(err[0])), float(np.max(err[1])))
+    assert worst[0] < 0.5 and worst[1] < 0.5, f"horizontal, vertical error {worst} m"
     assert abs(a[-1, 0] - b[-1, 0]) < 1.0  # the same flight time, in simulated seconds
     # both really flew the square's corner
     assert np.max(a[:, 1]) > 14.0 and np.max(b[:, 2]) > 9.0
