@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from scenarios import Scenario, scenario_from_dict
 from sitl.fleet import Fleet, FleetConfig
+from tests.helpers import free_udp_block
 
 M = mav
 
@@ -34,25 +35,9 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-def free_port_block(n: int, attempts: int = 50) -> int:
+def free_port_block(n: int) -> int:
     """A base port with n consecutive free UDP ports on 127.0.0.1."""
-    import random
-
-    for _ in range(attempts):
-        base = random.randint(20000, 60000 - n)
-        socks = []
-        try:
-            for k in range(n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + k))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free block of UDP ports")
+    return free_udp_block(n)
 
 
 class Sim:
