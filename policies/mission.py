@@ -115,7 +115,8 @@ def fly_mission(
         [*CLI, "sitl", "serve", scenario_path, "--radio", "--speedup", str(speedup),
          "--api-base-port", str(ports.api_base), "--gcs-port", str(ports.gcs),
          "--radio-base-port", str(ports.radio_base), "--tlog-dir", str(out / "tlogs"),
-         "--records", str(records_path), "--radio-seed", str(world_seed)],
+         "--records", str(records_path), "--radio-seed", str(world_seed),
+         "--radio-start", "offboard"],
         fleet_log,
     )  # fmt: skip
     outcome = MissionOutcome(world_seed=world_seed)

@@ -64,3 +64,8 @@ class ScaledClock:
 
     def wall_delay_until(self, sim_t: float) -> float:
         return max(0.0, (sim_t - self.now()) / self.speedup)
+
+    def slip(self, sim_s: float) -> None:
+        """Let simulated time fall behind by sim_s for good (a host that could not keep up
+        and will not catch up in a burst)."""
+        self._start -= sim_s

@@ -48,6 +48,11 @@ PX4_GCS_LOCAL_OFFSET = 4020  # ... and listens on 18570+k for its GCS link to 14
 
 
 MAX_VEHICLES = 254
+MAX_CATCH_UP_S = 0.25
+"""Real time: a fleet behind its clock by more than this (simulated seconds) lets the clock
+slip instead of catching up: a burst of physics steps with no input in between would look,
+in simulated time, like a setpoint stream gap (COM_OF_LOSS_T = 1 s) and trip the clients'
+failsafes when the machine merely stalled the fleet for a moment."""
 SCALAR_FLEET_MAX = 4
 """Up to this many vehicles the physics runs in plain floats (numpy's per-call overhead
 dominates a (1, 3) array); beyond it, vectorised."""
@@ -111,6 +116,8 @@ class FleetStats:
     ticks: int = 0
     late_ticks: int = 0
     max_lag_s: float = 0.0
+    slipped_s: float = 0.0
+    """Simulated time the real-time loop let its clock slip (it could not keep up)."""
     messages_in: int = 0
     tick_wall_s: list[float] = field(default_factory=list)
 
@@ -466,6 +473,10 @@ class Fleet:
                 if lag > self.dt:
                     self.stats.late_ticks += 1
                     self.stats.max_lag_s = max(self.stats.max_lag_s, lag)
+                if lag > MAX_CATCH_UP_S and hasattr(clock, "slip"):
+                    clock.slip(lag)
+                    self.stats.slipped_s += lag
+                    lag = 0.0
                 # behind by several steps (high speed-up): catch up in a burst, polling once
                 burst = min(MAX_BURST, 1 + int(lag / self.dt)) if lag > 0 else 1
                 self._poll_ready(sel.select(timeout=0))  # one syscall, not a recv per link

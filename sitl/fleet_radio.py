@@ -43,8 +43,12 @@ if TYPE_CHECKING:
     from sitl.fleet import Fleet
 
 F = NDArray[np.float64]
-EpisodeStart = Literal["airborne", "now", "manual"]
-EPISODE_STARTS: tuple[EpisodeStart, ...] = ("airborne", "now", "manual")
+EpisodeStart = Literal["airborne", "offboard", "now", "manual"]
+EPISODE_STARTS: tuple[EpisodeStart, ...] = ("airborne", "offboard", "now", "manual")
+OFFBOARD_SETTLE_S = 2.0
+"""'offboard' start: how long every vehicle must have been in OFFBOARD (simulated seconds),
+so that the last companion to take control has seen it in a heartbeat (1 Hz) and is waiting
+for the first scan."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +118,7 @@ class FleetRadio:
         self.start_time_s: float | None = None
         """The fleet's time when the episode started."""
         self._written_done = False
+        self._offboard_since: float | None = None
         self.closed = False
 
     # ------------------------------------------------------------- public
@@ -161,6 +166,19 @@ class FleetRadio:
         self.endpoint.start_episode(self.seed if seed is None else int(seed))
         self.clock.running()
 
+    def under_control(self) -> bool:
+        """Airborne, and every vehicle in OFFBOARD for at least OFFBOARD_SETTLE_S."""
+        from sitl.mavlink.modes import FlightMode
+
+        if not (
+            self.airborne() and all(ap.mode is FlightMode.OFFBOARD for ap in self.fleet.autopilots)
+        ):
+            self._offboard_since = None
+            return False
+        if self._offboard_since is None:
+            self._offboard_since = self.fleet.t
+        return self.fleet.t - self._offboard_since >= OFFBOARD_SETTLE_S
+
     def airborne(self) -> bool:
         """Every vehicle in the air at (nearly) the mission altitude."""
         alt = self.fleet.scenario.fleet.altitude_m - self.config.altitude_tolerance_m
@@ -174,8 +192,12 @@ class FleetRadio:
     def after_step(self) -> None:
         """Every physics step: the automatic episode start, the radio's deadlines, the records
         when the episode ends."""
-        if not self.started and self.config.start == "airborne" and self.airborne():
-            self.start_episode()
+        if not self.started:
+            start = self.config.start
+            if (start == "airborne" and self.airborne()) or (
+                start == "offboard" and self.under_control()
+            ):
+                self.start_episode()
         self.endpoint.tick()
         if self.done and not self._written_done and self.config.records_path is not None:
             self._written_done = True

@@ -94,10 +94,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--radio-start",
-        choices=("airborne", "now"),
+        choices=("airborne", "offboard", "now"),
         default="airborne",
         help="start the radio episode once every vehicle is airborne at fleet.altitude_m "
-        "(default), or at once",
+        "(default), once every one is also under OFFBOARD control (missions), or at once",
     )
     parser.add_argument(
         "--radio-seed",
@@ -205,11 +205,11 @@ def _run(args: argparse.Namespace) -> int:
         )
         if fleet.radio is not None:
             ports = " ".join(f"{h}:{p}" for h, p in fleet.radio.addresses)
-            when = (
-                "now"
-                if args.radio_start == "now"
-                else f"once every vehicle is airborne at {scenario.fleet.altitude_m:g} m"
-            )
+            when = {
+                "now": "now",
+                "airborne": f"once every vehicle is airborne at {scenario.fleet.altitude_m:g} m",
+                "offboard": "once every vehicle is airborne and in OFFBOARD",
+            }[args.radio_start]
             print(
                 f"uasnet sitl: sensor radio ports {ports} (component 158); episode of "
                 f"{scenario.frames} frames, seed {fleet.radio.seed}, starts {when}"
@@ -247,6 +247,9 @@ def _run(args: argparse.Namespace) -> int:
         radio_note = f"; radio: {len(fleet.radio.records)} frame(s) resolved"
         if args.records:
             radio_note += f", records in {args.records}"
+    slipped = fleet.stats.slipped_s
+    if slipped > 0:
+        radio_note += f"; fell behind real time x speed-up by {slipped:.2f} s simulated"
     print(f"uasnet sitl: stopped at t = {fleet.t:.2f} s simulated{radio_note}", flush=True)
     return 0
 

@@ -207,3 +207,31 @@ def test_serve_lockstep_time_moves_only_when_told(tmp_path: Path) -> None:
             p.kill()
         ctl.close()
         conn.close()
+
+
+def test_realtime_loop_slips_instead_of_bursting_after_a_stall() -> None:
+    """A fleet stalled for 0.5 s of wall time at x10 (5 s simulated) must not then run those
+    5 s with no input in between: its clock slips, so clients see no setpoint gap."""
+    import time as _time
+
+    from sitl.clock import ScaledClock
+    from sitl.fleet import MAX_CATCH_UP_S, Fleet, FleetConfig
+
+    fleet = Fleet(make_scenario(), FleetConfig(api_base_port=free_udp_port(), api_local_base=0,
+                                               gcs_link=False))  # fmt: skip
+    stalled = {"done": False}
+
+    def on_tick(f: Fleet) -> None:
+        if not stalled["done"] and f.t > 1.0:
+            stalled["done"] = True
+            _time.sleep(0.5)  # the machine stops serving the fleet for a moment
+
+    try:
+        clock = ScaledClock(10.0)
+        w0 = _time.monotonic()
+        fleet.run_realtime(clock, lambda: _time.monotonic() - w0 > 1.0, on_tick=on_tick)
+    finally:
+        fleet.close()
+    assert fleet.stats.slipped_s > 4.0  # the stall's 5 simulated seconds were let go
+    assert fleet.t < 10.0 - 4.0  # ... instead of being run in a burst
+    assert fleet.stats.max_lag_s > MAX_CATCH_UP_S
