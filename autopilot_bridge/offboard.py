@@ -137,8 +137,13 @@ class OffboardSession:
 
     # -------------------------------------------------------------- setpoints
     def set_setpoint(self, sp: LocalSetpoint) -> LocalSetpoint:
+        """Replace the streamed setpoint; while streaming, the new one goes out at once
+        (a decision should not wait for the stream's next tick on another thread)."""
         with self.conn.lock:
             self.stream.set(sp)
+            if self.stream.running and self.conn.has_handler(self.stream):
+                for msg in self.stream.tick(self.conn.clock.now()):
+                    self.conn.send(msg)
         return sp
 
     def close(self) -> None:
