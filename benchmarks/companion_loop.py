@@ -28,7 +28,6 @@ import argparse
 import json
 import os
 import platform
-import socket
 import subprocess
 import sys
 import tempfile
@@ -41,33 +40,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from tests.helpers import free_udp_block  # noqa: E402
+
 CLI = [sys.executable, "-m", "scenarios.cli"]
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
-
-
-def free_block(n: int, taken: set[int]) -> int:
-    """A base port b with b..b+n-1 all bindable on 127.0.0.1 (UDP), not handed out yet."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = int(s.getsockname()[1])
-        ports = set(range(base, base + n))
-        if base + n >= 65000 or ports & taken:
-            continue
-        socks: list[socket.socket] = []
-        try:
-            for p in sorted(ports):
-                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(t)
-                t.bind(("127.0.0.1", p))
-        except OSError:
-            continue
-        finally:
-            for t in socks:
-                t.close()
-        taken |= ports
-        return base
-    raise RuntimeError("no free block of loopback UDP ports")
 
 
 def stats_ms(values: list[float]) -> dict[str, float | int]:
@@ -201,7 +177,7 @@ def latency(scenario: str, speedup: float, policy: str, tmp: Path) -> dict[str, 
     sc = load_scenario(scenario)
     n = sc.fleet.count
     taken: set[int] = set()
-    api, gcs, radio = free_block(n, taken), free_block(1, taken), free_block(n, taken)
+    api, gcs, radio = free_udp_block(n, taken), free_udp_block(1, taken), free_udp_block(n, taken)
     # start the episode once every companion is in control, where the fleet offers that
     from sitl.fleet_radio import EPISODE_STARTS
 
@@ -362,7 +338,7 @@ def mission_wall(scenario: str, speedup: float, tmp: Path) -> dict[str, Any]:
 
     n = load_scenario(scenario).fleet.count
     taken: set[int] = set()
-    api, gcs, radio = free_block(n, taken), free_block(1, taken), free_block(n, taken)
+    api, gcs, radio = free_udp_block(n, taken), free_udp_block(1, taken), free_udp_block(n, taken)
     out = tmp / "mission"
     t0 = time.monotonic()
     proc = subprocess.run(

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import subprocess
 import sys
 import tempfile
@@ -32,34 +31,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from tests.helpers import free_udp_block  # noqa: E402
 
 TARGET = 0.10
 METRICS = ("total", "fading", "overflow")
-
-
-def free_block(n: int, taken: set[int]) -> int:
-    """A base port b with b..b+n-1 all bindable on 127.0.0.1 (UDP) and not handed out yet."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = int(s.getsockname()[1])
-        ports = set(range(base, base + n))
-        if base + n >= 65000 or ports & taken:
-            continue
-        socks: list[socket.socket] = []
-        try:
-            for p in sorted(ports):
-                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(t)
-                t.bind(("127.0.0.1", p))
-        except OSError:
-            continue
-        finally:
-            for t in socks:
-                t.close()
-        taken |= ports
-        return base
-    raise RuntimeError("no free block of loopback UDP ports")
 
 
 def run_eval(scenario_path: str, policy: str, seed: int) -> dict[str, Any]:
@@ -74,7 +49,11 @@ def run_mission(
     scenario_path: str, policy: str, seed: int, speedup: float, out: Path, n_uav: int
 ) -> tuple[dict[str, Any], float]:
     taken: set[int] = set()
-    api, gcs, radio = free_block(n_uav, taken), free_block(1, taken), free_block(n_uav, taken)
+    api, gcs, radio = (
+        free_udp_block(n_uav, taken),
+        free_udp_block(1, taken),
+        free_udp_block(n_uav, taken),
+    )
     cmd = [
         sys.executable,
         "-m",
