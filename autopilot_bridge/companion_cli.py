@@ -22,6 +22,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--uav", type=int, required=True, help="this UAV's index (0-based)")
     p.add_argument("--policy", help="heuristic name (default: the scenario's policy for this UAV)")
     p.add_argument("--speedup", type=float, help="the SITL's speed-up (default: run.speedup)")
+    p.add_argument(
+        "--lockstep",
+        metavar="HOST:PORT",
+        help="run on the lockstep fleet's simulated time, joining its control port "
+        "(`uasnet sitl serve --lockstep --companions N`); --speedup is then ignored",
+    )
     p.add_argument("--log", help="decision log (JSON lines), written atomically at the end")
     p.add_argument("--hold-at-end", action="store_true", help="hold instead of returning to land")
     p.add_argument("--timeout", type=float, default=10.0,
@@ -31,6 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run_companion(scenario: Any, args: argparse.Namespace) -> int:
     # imported here: building the `uasnet` parser must not load pymavlink, filterpy, ...
     from autopilot_bridge.errors import BridgeError
+    from autopilot_bridge.lockstep import LockstepClock
     from autopilot_bridge.radio import RadioClient
     from autopilot_bridge.runner import (
         CompanionRunner,
@@ -54,18 +61,27 @@ def run_companion(scenario: Any, args: argparse.Namespace) -> int:
         sys.stderr.write(f"uasnet companion: error: {exc}\n")
         return 2
     speedup = args.speedup if args.speedup is not None else scenario.run.speedup
+    lockstep = args.lockstep is not None
     try:
-        clock = speedup_clock(speedup)
-        radio = RadioClient(args.radio, sysid=1 + args.uav, clock=clock)
+        clock = (
+            LockstepClock(args.lockstep, args.uav, join_timeout_s=args.timeout)
+            if lockstep
+            else speedup_clock(speedup)
+        )
         try:
-            with Vehicle.connect(args.connect, timeout_s=args.timeout, clock=clock) as vehicle:
-                runner = CompanionRunner(
-                    scenario, args.uav, vehicle, radio, policy, clock, DecisionLog(args.log),
-                    RunnerOptions(land_at_end=not args.hold_at_end),
-                )  # fmt: skip
-                report = runner.run()
+            radio = RadioClient(args.radio, sysid=1 + args.uav, clock=clock)
+            try:
+                with Vehicle.connect(args.connect, timeout_s=args.timeout, clock=clock) as vehicle:
+                    runner = CompanionRunner(
+                        scenario, args.uav, vehicle, radio, policy, clock, DecisionLog(args.log),
+                        RunnerOptions(land_at_end=not args.hold_at_end, lockstep=lockstep),
+                    )  # fmt: skip
+                    report = runner.run()
+            finally:
+                radio.close()
         finally:
-            radio.close()
+            if isinstance(clock, LockstepClock):
+                clock.close()
     except BridgeError as exc:
         sys.stderr.write(f"uasnet companion: error: {exc}\n")
         return 1

@@ -27,6 +27,8 @@ from autopilot_bridge.offboard import OffboardState
 from autopilot_bridge.radio import BeaconArgs, RadioClient, ScanReport, Survey
 from autopilot_bridge.vehicle import Vehicle
 
+LOCAL_POSITION_NED = 32  # MAVLink message id
+
 
 class RunnerError(BridgeError):
     """The runner cannot go on (radio silent, scenario mismatch, vehicle lost, ...)."""
@@ -46,6 +48,14 @@ class RunnerOptions:
     link_recovery_s: float = 15.0
     """After a link loss, how long to wait for the vehicle's heartbeat before giving up (the
     vehicle's own failsafe holds, then returns and lands, meanwhile)."""
+    lockstep: bool = False
+    """The clock is a LockstepClock (autopilot_bridge.lockstep): no background thread; the
+    motion command is recomputed at every physics step (the scenario's physics_hz, as the
+    world model does at its sub-steps) from that step's LOCAL_POSITION_NED, requested at
+    twice the physics rate so that every step sends one."""
+    position_hz: float | None = None
+    """Ask the vehicle for LOCAL_POSITION_NED at this rate (SET_MESSAGE_INTERVAL; None: the
+    vehicle's default, or twice physics_hz in lockstep)."""
 
 
 @dataclass
@@ -141,18 +151,30 @@ class CompanionRunner:
         self.action: Any = None
         self.session: Any = None
         self.report = RunReport()
+        self.control_hz = scenario.time.physics_hz if self.opt.lockstep else self.opt.control_hz
+        self._motion_time: float | None = None
+        if self.opt.lockstep:
+            clock.after_wake.append(self._read_telemetry)  # type: ignore[attr-defined]
+            clock.before_wait.append(self._control_step)  # type: ignore[attr-defined]
 
     # ------------------------------------------------------------------ state
     def own_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Position (area NED, from the global position about the area's home) and velocity."""
+        """Position in the area's NED frame and velocity: LOCAL_POSITION_NED placed in the
+        area frame through HOME_POSITION (home's geodetic position minus its local one), or
+        GLOBAL_POSITION_INT about the area's home before both are known."""
         from policies.runtime.mission import geodetic_to_ned
 
         st = self.vehicle.state
-        if st.lat_deg is None or st.lon_deg is None or st.alt_amsl_m is None:
-            raise RunnerError("no GLOBAL_POSITION_INT from the vehicle yet")
-        pos = np.asarray(geodetic_to_ned(st.lat_deg, st.lon_deg, st.alt_amsl_m, self.sc.area.home))
+        home = st.home
+        area_home = self.sc.area.home
         vel = np.asarray(st.local_velocity if st.local_velocity is not None else (0.0, 0.0, 0.0))
-        return pos, vel
+        if st.local_position is not None and home is not None:
+            h = geodetic_to_ned(home.lat_deg, home.lon_deg, home.alt_amsl_m, area_home)
+            offset = np.asarray(h) - np.asarray(home.local)
+            return np.asarray(st.local_position) + offset, vel
+        if st.lat_deg is None or st.lon_deg is None or st.alt_amsl_m is None:
+            raise RunnerError("no LOCAL_POSITION_NED or GLOBAL_POSITION_INT from the vehicle yet")
+        return np.asarray(geodetic_to_ned(st.lat_deg, st.lon_deg, st.alt_amsl_m, area_home)), vel
 
     def motion_command(self, pos: np.ndarray) -> tuple[float, float, float]:
         """The velocity setpoint for the current decision, by the world model's laws."""
@@ -163,7 +185,7 @@ class CompanionRunner:
             cmd = np.zeros(2)
         elif self.loop is not None and self.sc.problem.value == "packet_loss":
             speed = float(np.clip(self.action.speed_m_s, lim.v_min_m_s, lim.v_max_m_s))
-            accept = max(self.sc.fleet.trajectory.acceptance_radius_m, speed / self.opt.control_hz)
+            accept = max(self.sc.fleet.trajectory.acceptance_radius_m, speed / self.control_hz)
             self.wp_index, cmd = follow_waypoints(
                 self.loop, self.wp_index, pos[:2], np.asarray(speed), np.asarray(accept)
             )
@@ -177,12 +199,29 @@ class CompanionRunner:
     def refresh(self) -> None:
         """Recompute the motion command; raises OffboardError if the vehicle left OFFBOARD
         (a pilot or a failsafe took over) and handles a lost link (`recover`)."""
-        pos, _ = self.own_state()
-        self.session.set_velocity(*self.motion_command(pos))
+        self._send_motion()
         try:
             self.session.check()
         except LinkLost:
             self.recover()
+
+    def _send_motion(self) -> None:
+        pos, _ = self.own_state()
+        self._motion_time = self.clock.now()
+        self.session.set_velocity(*self.motion_command(pos))
+
+    def _read_telemetry(self) -> None:
+        """Lockstep, after every wake-up: take in what the vehicle sent."""
+        self.vehicle.conn.spin_once()
+
+    def _control_step(self) -> None:
+        """Lockstep, before yielding: the setpoint of this instant, once per instant (the
+        decision at a frame start sends its own first)."""
+        s = self.session
+        if s is None or s.state not in (OffboardState.STARTING, OffboardState.ACTIVE):
+            return
+        if self._motion_time != self.clock.now():
+            self._send_motion()
 
     def recover(self) -> None:
         """The vehicle's heartbeat stopped: keep the stream going and wait for it. If it comes
@@ -213,12 +252,20 @@ class CompanionRunner:
             raise RunnerError(f"UAV {self.uav} did not reach {alt:g} m after takeoff")
         self.session = v.offboard(rate_hz=self.opt.rate_hz)
         self.session.set_velocity(0.0, 0.0, 0.0)
-        self.session.start_background()
+        if not self.opt.lockstep:
+            self.session.start_background()
         self.session.start()
 
     def wait_scan(self, frame: int) -> Any:
         # frame 0 starts once every vehicle of the fleet is airborne: wait as for a takeoff
         limit = self.opt.takeoff_timeout_s if frame == 0 else self.opt.frame_timeout_s
+        if self.opt.lockstep:  # the motion runs in the clock's hooks meanwhile
+            scan = self.radio.scan(frame, timeout_s=limit)
+            if scan is None:
+                raise RunnerError(
+                    f"UAV {self.uav}: no scan of frame {frame} from the radio within {limit:g} s"
+                )
+            return scan
         deadline = self.clock.now() + limit
         while True:
             scan = self.radio.scan(frame, timeout_s=1.0 / self.opt.control_hz)
@@ -293,6 +340,16 @@ class CompanionRunner:
         knowledge = Knowledge(survey)
         self.warm_up(knowledge)
         self.policy.reset(self.sc.run.seed)
+        position_hz = self.opt.position_hz
+        if position_hz is None and self.opt.lockstep:
+            position_hz = 2.0 * self.sc.time.physics_hz
+        if position_hz is not None:
+            out = self.vehicle.set_message_interval(LOCAL_POSITION_NED, position_hz)
+            if not out.accepted and self.opt.lockstep:
+                raise RunnerError(
+                    f"UAV {self.uav}: the vehicle refused LOCAL_POSITION_NED at "
+                    f"{position_hz:g} Hz, which lockstep control at the physics rate needs"
+                )
         try:
             self.take_off()
             self.fly_frames(knowledge)

@@ -13,7 +13,12 @@ per-frame cost differences: first diverging frame, share of the difference in th
 frames after the start).
 
     .venv/bin/python benchmarks/sim_to_sitl.py [--scenario scenarios/demo.yaml]
-        [--policies lqca,chsa] [--seeds 5] [--speedup 10] [--out FILE]
+        [--policies lqca,chsa] [--seeds 5] [--speedup 10] [--lockstep] [--out FILE]
+
+--lockstep: the lockstep half of part 5. The scenario is copied with GPS noise and wind off,
+the missions run with `--lockstep` (companions control at the physics rate) and eval with
+`--substeps physics_hz * dt_frame_s`; the per-frame costs must then be equal
+(`all_frames_equal`; `divergence.*.frames_differing` is 0 for every seed).
 """
 
 from __future__ import annotations
@@ -37,22 +42,42 @@ TARGET = 0.10
 METRICS = ("total", "fading", "overflow")
 
 
-def run_eval(scenario_path: str, policy: str, seed: int) -> dict[str, Any]:
+def run_eval(
+    scenario_path: str, policy: str, seed: int, substeps: int | None = None
+) -> dict[str, Any]:
     from policies.evaluate import run_episodes, summarise
     from scenarios.loader import load_scenario
 
     scenario = load_scenario(scenario_path)
-    return summarise(run_episodes(scenario, policy, 1, seed, progress=False))
+    return summarise(run_episodes(scenario, policy, 1, seed, progress=False, substeps=substeps))
+
+
+def quiet_copy(scenario_path: str, folder: Path) -> str:
+    """The scenario with GPS noise and wind off (the lockstep comparison's conditions)."""
+    import yaml
+
+    data = yaml.safe_load(Path(scenario_path).read_text())
+    data.setdefault("fleet", {}).update(gps_noise_m=0.0, wind_sigma_m_sqrt_s=0.0)
+    path = folder / f"{Path(scenario_path).stem}_quiet.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
 
 
 def run_mission(
-    scenario_path: str, policy: str, seed: int, speedup: float, out: Path, n_uav: int
+    scenario_path: str,
+    policy: str,
+    seed: int,
+    speedup: float,
+    out: Path,
+    n_uav: int,
+    lockstep: bool = False,
 ) -> tuple[dict[str, Any], float]:
     taken: set[int] = set()
-    api, gcs, radio = (
+    api, gcs, radio, control = (
         free_udp_block(n_uav, taken),
         free_udp_block(1, taken),
         free_udp_block(n_uav, taken),
+        free_udp_block(1, taken),
     )
     cmd = [
         sys.executable,
@@ -61,6 +86,7 @@ def run_mission(
         "mission",
         "run",
         scenario_path,
+        *(["--lockstep", "--control-port", str(control)] if lockstep else []),
         "--speedup",
         str(speedup),
         "--seed",
@@ -133,6 +159,7 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1")
     ap.add_argument("--speedup", type=float, default=10.0)
     ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--lockstep", action="store_true", help="lockstep missions, noise off")
     ap.add_argument("--keep", help="keep the mission folders here (default: a temp dir)")
     ap.add_argument("--out", help="also write the JSON here")
     args = ap.parse_args()
@@ -140,19 +167,27 @@ def main() -> int:
     from scenarios.loader import load_scenario
 
     scenario_path = str(Path(args.scenario).resolve())
-    sc = load_scenario(scenario_path)
     policies = [p.strip() for p in args.policies.split(",") if p.strip()]
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     head = 10
     tmp = tempfile.TemporaryDirectory(prefix="sim_to_sitl_") if args.keep is None else None
     base = Path(args.keep) if args.keep else Path(tmp.name)  # type: ignore[union-attr]
+    base.mkdir(parents=True, exist_ok=True)
+    substeps = None
+    if args.lockstep:
+        scenario_path = quiet_copy(scenario_path, base)
+    sc = load_scenario(scenario_path)
+    if args.lockstep:
+        substeps = round(sc.time.physics_hz * sc.time.dt_frame_s)
     result: dict[str, Any] = {
         "benchmark": "sim_to_sitl",
+        "mode": "lockstep, GPS noise and wind off" if args.lockstep else "real time",
+        "eval_substeps": substeps or sc.time.train_substeps,
         "scenario": sc.name,
         "scenario_path": scenario_path,
         "frames": sc.frames,
         "uavs": sc.fleet.count,
-        "speedup": args.speedup,
+        "speedup": None if args.lockstep else args.speedup,
         "seeds": seeds,
         "target_rel_diff": TARGET,
         "policies": {},
@@ -161,10 +196,10 @@ def main() -> int:
         for policy in policies:
             per_seed = []
             for seed in seeds:
-                ev = run_eval(scenario_path, policy, seed)
+                ev = run_eval(scenario_path, policy, seed, substeps)
                 out = base / f"{policy}_seed{seed}"
                 mi, wall = run_mission(
-                    scenario_path, policy, seed, args.speedup, out, sc.fleet.count
+                    scenario_path, policy, seed, args.speedup, out, sc.fleet.count, args.lockstep
                 )
                 decided = decided_frames(out)
                 row = {
@@ -223,6 +258,15 @@ def main() -> int:
     result["all_within_target"] = all(
         all(p["within_target"].values()) for p in result["policies"].values()
     )
+    if args.lockstep:
+        result["all_frames_equal"] = all(
+            all(
+                d["frames_differing"] == 0 and r["mission_frames_recorded"] == sc.frames
+                for r in p["per_seed"]
+                for d in r["divergence"].values()
+            )
+            for p in result["policies"].values()
+        )
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:

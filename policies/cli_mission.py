@@ -16,7 +16,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--speedup", type=float, help="simulated seconds per wall second (default: run.speedup)"
     )
-    p.add_argument("--lockstep", action="store_true", help="not supported for missions yet")
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="simulated time moves only while every companion waits: deterministic, as fast "
+        "as the machine allows, control at the physics rate (--speedup is ignored)",
+    )
+    p.add_argument(
+        "--control-port",
+        type=int,
+        help="lockstep control port (default: the API base port - 1, 14539)",
+    )
     p.add_argument("--policy", help="one policy for every UAV (default: the scenario's)")
     p.add_argument(
         "--seed",
@@ -39,11 +49,6 @@ def run_mission(args: argparse.Namespace) -> int:
     from policies.plots import plot_costs, plot_trajectories
 
     scenario = load_scenario(args.scenario)
-    if args.lockstep:
-        raise UserError(
-            "--lockstep missions are not supported yet (the companions run on wall-clock time); "
-            "use --speedup, or `uasnet eval` for deterministic in-process runs"
-        )
     speedup = args.speedup if args.speedup is not None else scenario.run.speedup
     if not speedup > 0:
         raise UserError(f"--speedup must be positive, got {speedup}")
@@ -56,11 +61,17 @@ def run_mission(args: argparse.Namespace) -> int:
         api_base=args.api_base_port or net.api_base_port,
         gcs=args.gcs_port or net.gcs_port,
         radio_base=args.radio_base_port,
+        control=args.control_port,
     )
+    for name, port in (("--api-base-port", ports.api_base), ("--gcs-port", ports.gcs),
+                       ("--radio-base-port", ports.radio_base),
+                       ("--control-port", ports.control_port)):  # fmt: skip
+        if not 1 <= port <= 65535:
+            raise UserError(f"{name} must be a UDP port (1-65535), got {port}")
     policy = args.policy or scenario.policy.default
     seed = args.seed if args.seed is not None else scenario.run.seed
     outcome = fly_mission(args.scenario, scenario, out, speedup, args.policy, ports,
-                          progress=not args.quiet, seed=seed)  # fmt: skip
+                          progress=not args.quiet, seed=seed, lockstep=args.lockstep)  # fmt: skip
     log = episode_log(scenario, outcome, out, policy)
     metrics = {
         "scenario": scenario.name,
@@ -80,7 +91,9 @@ def run_mission(args: argparse.Namespace) -> int:
     if not args.quiet:
         m = metrics["mission"]
         frames = m["frames_recorded"]
-        line = f"{scenario.name} / {policy}: SITL mission, {frames} frames at x{speedup:g}"
+        timing = "in lockstep" if args.lockstep else f"at x{speedup:g}"
+        line = (f"{scenario.name} / {policy}: SITL mission, {frames} frames {timing} "
+                f"({m['wall_s']:.1f} s)")  # fmt: skip
         if "packet_loss" in metrics:
             pl, aoi = metrics["packet_loss"], metrics["aoi"]
             line += (f"\n  packet loss {pl['total']:.0f} (fading {pl['fading']:.0f}, overflow "

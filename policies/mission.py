@@ -10,6 +10,7 @@ become the same metrics.json and plots as `uasnet eval`, plus the tlogs.
 from __future__ import annotations
 
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -34,6 +35,12 @@ class MissionPorts:
     api_base: int = 14540
     gcs: int = 14550
     radio_base: int = 24600
+    control: int | None = None
+    """Lockstep control port (None: api_base - 1, as `uasnet sitl serve`)."""
+
+    @property
+    def control_port(self) -> int:
+        return self.control if self.control is not None else self.api_base - 1
 
 
 @dataclass
@@ -52,6 +59,8 @@ class MissionOutcome:
     interrupted: bool = False
     fleet_exit_code: int | None = None
     world_seed: int = 0
+    wall_s: float = 0.0
+    lockstep: bool = False
 
 
 def _spawn(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -96,12 +105,14 @@ def fly_mission(
     ports: MissionPorts,
     progress: bool = True,
     seed: int | None = None,
+    lockstep: bool = False,
 ) -> MissionOutcome:
     """Start the fleet and the companions, wait for the mission, stop everything cleanly.
 
     The world's seed is `uasnet eval`'s for its first episode with the same run seed
     (episode_seeds(seed, 1)[0]), so a mission and `eval --episodes 1 --seed S` draw the same
-    arrivals, fading and harvests."""
+    arrivals, fading and harvests. Lockstep: the fleet's time moves only while every
+    companion waits (sitl.lockstep), and a companion that exits is dropped from it at once."""
     from policies.evaluate import episode_seeds
     from sitl.fleet_radio import read_records
 
@@ -111,15 +122,23 @@ def fly_mission(
     records_path = out / "records.jsonl"
     records_path.unlink(missing_ok=True)
     fleet_log = out / "logs" / "fleet.log"
+    timing = (
+        ["--lockstep", "--companions", str(n), "--control-port", str(ports.control_port)]
+        if lockstep
+        else ["--speedup", str(speedup)]
+    )
     fleet = _spawn(
-        [*CLI, "sitl", "serve", scenario_path, "--radio", "--speedup", str(speedup),
+        [*CLI, "sitl", "serve", scenario_path, "--radio", *timing,
          "--api-base-port", str(ports.api_base), "--gcs-port", str(ports.gcs),
          "--radio-base-port", str(ports.radio_base), "--tlog-dir", str(out / "tlogs"),
          "--records", str(records_path), "--radio-seed", str(world_seed),
          "--radio-start", "offboard"],
         fleet_log,
     )  # fmt: skip
-    outcome = MissionOutcome(world_seed=world_seed)
+    control = ("127.0.0.1", ports.control_port)
+    ctl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    outcome = MissionOutcome(world_seed=world_seed, lockstep=lockstep)
+    started = time.monotonic()
     companions: list[CompanionProcess] = []
 
     def terminate(signum: int, frame: object) -> None:  # SIGTERM: the same path as Ctrl-C
@@ -128,7 +147,8 @@ def fly_mission(
     previous = signal.signal(signal.SIGTERM, terminate)
     try:
         deadline = time.monotonic() + 30.0
-        while "sensor radio ports" not in _tail(fleet_log, 50):
+        ready = "lockstep control on" if lockstep else "sensor radio ports"
+        while ready not in _tail(fleet_log, 50):
             if fleet.poll() is not None:
                 raise UserError(f"the SITL fleet did not start:\n{_tail(fleet_log)}")
             if time.monotonic() > deadline:
@@ -139,18 +159,33 @@ def fly_mission(
             decisions = out / "decisions" / f"uav_{k}.jsonl"
             cmd = [*CLI, "companion", "--connect", f"udpin://127.0.0.1:{ports.api_base + k}",
                    "--radio", f"udpout://127.0.0.1:{ports.radio_base + k}",
-                   "--scenario", scenario_path, "--uav", str(k), "--speedup", str(speedup),
+                   "--scenario", scenario_path, "--uav", str(k),
                    "--log", str(decisions)]  # fmt: skip
+            cmd += (
+                ["--lockstep", f"{control[0]}:{control[1]}"]
+                if lockstep
+                else ["--speedup", str(speedup)]
+            )
             if policy is not None:
                 cmd += ["--policy", policy]
             companions.append(CompanionProcess(k, _spawn(cmd, log), log, decisions))
         climb_s = scenario.fleet.altitude_m / scenario.fleet.limits.v_up_max_m_s
-        budget = (climb_s + scenario.time.duration_s + 60.0) / speedup + 60.0
+        sim_s = climb_s + scenario.time.duration_s + 60.0
+        # lockstep runs as fast as the companions and the fleet can go: at least x2 here
+        budget = (sim_s / 2.0 if lockstep else sim_s / speedup) + 60.0
         deadline = time.monotonic() + budget
+        dropped: set[int] = set()
         bar = tqdm(total=scenario.frames, desc=f"mission {scenario.name}", unit="frame",
                    disable=not progress, leave=False)  # fmt: skip
         with bar:
             while any(c.proc.poll() is None for c in companions):
+                for c in companions:  # lockstep: time must not wait for a dead companion
+                    if lockstep and c.uav not in dropped and c.proc.poll() is not None:
+                        dropped.add(c.uav)
+                        try:
+                            ctl.sendto(f"drop {c.uav}".encode(), control)
+                        except OSError:
+                            pass
                 done = max(_count_lines(c.decisions_path) for c in companions)
                 bar.update(max(0, done - bar.n))
                 if fleet.poll() is not None:
@@ -161,10 +196,12 @@ def fly_mission(
     except KeyboardInterrupt:
         outcome.interrupted = True
     finally:
+        ctl.close()
         signal.signal(signal.SIGTERM, previous)
         for c in companions:  # Ctrl-C: a companion stops; its vehicle's failsafe takes over
             c.exit_code = _stop(c.proc, signal.SIGINT, 5.0)
         outcome.fleet_exit_code = _stop(fleet, signal.SIGTERM, 15.0)
+        outcome.wall_s = time.monotonic() - started
     for c in companions:
         outcome.companions.append(
             {"uav": c.uav, "exit_code": c.exit_code, "log": str(c.log_path),
@@ -221,7 +258,9 @@ def episode_log(scenario: Scenario, outcome: MissionOutcome, out: Path, policy: 
 def mission_metrics(log: EpisodeLog, outcome: MissionOutcome, speedup: float) -> dict[str, Any]:
     metrics = summarise(log) if log.per_frame["generated"].shape[1] else {"episodes": 0}
     metrics["mission"] = {
-        "speedup": speedup,
+        "lockstep": outcome.lockstep,
+        "speedup": None if outcome.lockstep else speedup,
+        "wall_s": round(outcome.wall_s, 3),
         "frames_recorded": int(log.per_frame["generated"].shape[1]),
         "interrupted": outcome.interrupted,
         "fleet_exit_code": outcome.fleet_exit_code,

@@ -166,12 +166,19 @@ class FleetRadio:
         self.endpoint.start_episode(self.seed if seed is None else int(seed))
         self.clock.running()
 
+    def _present(self) -> list[int]:
+        """The UAVs that still have a companion (all of them unless some were set absent)."""
+        absent = self.endpoint.engine.absent
+        return [k for k in range(self.fleet.n) if k not in absent]
+
     def under_control(self) -> bool:
-        """Airborne, and every vehicle in OFFBOARD for at least OFFBOARD_SETTLE_S."""
+        """Airborne, and every vehicle in OFFBOARD for at least OFFBOARD_SETTLE_S (vehicles
+        whose companion is gone do not count)."""
         from sitl.mavlink.modes import FlightMode
 
+        aps = self.fleet.autopilots
         if not (
-            self.airborne() and all(ap.mode is FlightMode.OFFBOARD for ap in self.fleet.autopilots)
+            self.airborne() and all(aps[k].mode is FlightMode.OFFBOARD for k in self._present())
         ):
             self._offboard_since = None
             return False
@@ -180,14 +187,20 @@ class FleetRadio:
         return self.fleet.t - self._offboard_since >= OFFBOARD_SETTLE_S
 
     def airborne(self) -> bool:
-        """Every vehicle in the air at (nearly) the mission altitude."""
+        """Every vehicle in the air at (nearly) the mission altitude (vehicles whose companion
+        is gone do not count)."""
         alt = self.fleet.scenario.fleet.altitude_m - self.config.altitude_tolerance_m
-        if not all(ap.in_air for ap in self.fleet.autopilots):
+        present = self._present()
+        if not present or not all(self.fleet.autopilots[k].in_air for k in present):
             return False
-        return bool(np.all(-self.fleet.pos[:, 2] >= alt))
+        return bool(np.all(-self.fleet.pos[present, 2] >= alt))
 
     def poll(self) -> int:
         return self.endpoint.poll()
+
+    def set_absent(self, uav: int) -> None:
+        """UAV `uav`'s companion is gone: lockstep frames stop waiting for its beacon."""
+        self.endpoint.set_absent(uav)
 
     def after_step(self) -> None:
         """Every physics step: the automatic episode start, the radio's deadlines, the records

@@ -7,6 +7,9 @@ With --lockstep, simulated time only moves when a client says so, over a
 small text protocol on the control port (UDP): "step SECONDS" -> "ok T",
 "time" -> "ok T", "quit" -> "bye"; with --radio a step stops at a radio frame that
 still waits for beacons after --radio-wait-s wall seconds: "held T".
+With --lockstep --companions N, time is driven by N companion computers instead
+(sitl.lockstep: "hello K", "wait U" -> "time T", "bye"; the mission runner's
+`--lockstep`): it moves one physics step at a time while every companion waits.
 With --radio the same process also serves each UAV's sensor radio (system id 1+k,
 component 158) on 127.0.0.1:(radio_base_port+k) (docs/radio.md); --records PATH
 writes the frame records (JSON lines) when the episode ends and at exit.
@@ -26,6 +29,7 @@ from scenarios import ScenarioError, load_scenario
 from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig, FleetError
 from sitl.fleet_radio import FleetRadioConfig
+from sitl.lockstep import DEFAULT_SILENCE_S, LockstepHub, bind_control
 from sitl.radio.endpoint import DEFAULT_BASE_PORT
 
 MAX_LOCKSTEP_STEP_S = 3600.0
@@ -47,6 +51,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--lockstep",
         action="store_true",
         help="time advances only when told to, on the control port",
+    )
+    parser.add_argument(
+        "--companions",
+        type=int,
+        default=None,
+        help="with --lockstep: time moves by itself whenever these N companion computers "
+        "all wait (they join on the control port; `uasnet companion --lockstep`)",
+    )
+    parser.add_argument(
+        "--companion-timeout-s",
+        type=float,
+        default=DEFAULT_SILENCE_S,
+        help="with --companions: a companion awake and silent this many wall seconds is "
+        f"dropped (default {DEFAULT_SILENCE_S:g})",
     )
     parser.add_argument(
         "--control-port",
@@ -166,6 +184,16 @@ def _run(args: argparse.Namespace) -> int:
         return _error(f"--radio-wait-s must be >= 0, got {args.radio_wait_s}")
     if args.records is not None and not args.radio:
         return _error("--records needs --radio")
+    if args.companions is not None:
+        if not args.lockstep:
+            return _error("--companions needs --lockstep")
+        if not 1 <= args.companions <= scenario.fleet.count:
+            return _error(
+                f"--companions must be in 1..{scenario.fleet.count} (the scenario's fleet), "
+                f"got {args.companions}"
+            )
+    if not args.companion_timeout_s > 0:
+        return _error(f"--companion-timeout-s must be > 0, got {args.companion_timeout_s}")
     radio = None
     if args.radio:
         last = args.radio_base_port + scenario.fleet.count - 1
@@ -216,8 +244,10 @@ def _run(args: argparse.Namespace) -> int:
                 + (f"; records -> {args.records}" if args.records else ""),
                 flush=True,
             )
-        if args.lockstep:
-            port = args.control_port if args.control_port is not None else api - 1
+        port = args.control_port if args.control_port is not None else api - 1
+        if args.lockstep and args.companions is not None:
+            _serve_companions(fleet, config.bind_address, port, stop, args)
+        elif args.lockstep:
             _serve_lockstep(
                 fleet, config.bind_address, port, stop, args.duration, args.radio_wait_s
             )
@@ -259,6 +289,35 @@ def _close(fleet: Fleet) -> None:
         fleet.close()
     except OSError as exc:
         print(f"error: cannot write the frame records: {exc}", file=sys.stderr, flush=True)
+
+
+def _serve_companions(
+    fleet: Fleet, bind: str, port: int, stop: threading.Event, args: argparse.Namespace
+) -> None:
+    sock = bind_control(bind, port)
+    hub = LockstepHub(
+        fleet,
+        sock,
+        args.companions,
+        radio_wait_s=args.radio_wait_s,
+        silence_s=args.companion_timeout_s,
+        log=lambda line: print(f"uasnet sitl: {line}", flush=True),
+    )
+    print(
+        f"uasnet sitl: lockstep control on udp {bind}:{port}, time driven by "
+        f"{args.companions} companion(s) ('hello K', 'wait U', 'bye')",
+        flush=True,
+    )
+    try:
+        hub.serve(stop.is_set, args.duration)
+    finally:
+        sock.close()
+    st = hub.stats
+    print(
+        f"uasnet sitl: lockstep: {st.steps} physics steps, {st.wakeups} companion wake-ups"
+        + (f", {st.forced_frames} radio frame(s) forced" if st.forced_frames else ""),
+        flush=True,
+    )
 
 
 def _serve_lockstep(

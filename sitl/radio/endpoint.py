@@ -102,6 +102,8 @@ class RadioLink:
         self.wire = Wire(dialect, 1 + uav, RADIO_COMPID)
         self.peers: dict[Addr, float] = {}
         self._wall = wall
+        self.sent = 0
+        """Datagrams sent (a lockstep host wakes this UAV's companion when it grows)."""
         self.send_errors = 0
 
     def fileno(self) -> int:
@@ -132,6 +134,7 @@ class RadioLink:
         for peer in [to] if to is not None else list(self.peers):
             try:
                 self.sock.sendto(buf, peer)
+                self.sent += 1
             except OSError:
                 self.send_errors += 1
 
@@ -267,6 +270,12 @@ class RadioEndpoint:
                     self.handler_errors += 1
         self.tick()
         return n
+
+    def set_absent(self, uav: int) -> None:
+        """UAV `uav` has no companion any more (it died or left): frames no longer wait for
+        its beacon (lockstep), it does nothing in them."""
+        self.engine.set_absent(uav)
+        self._advance()
 
     def force_resolve(self) -> None:
         """Resolve the current frame now; the UAVs that did not beacon do nothing."""

@@ -118,6 +118,8 @@ class FrameEngine:
         self.records: list[FrameRecord] = []
         self.t0 = 0.0
         self.current: _Frame | None = None
+        self.absent: set[int] = set()
+        """UAVs whose beacons no frame waits for (their companion is gone)."""
         self._deliveries: dict[tuple[int, int], int] = {}
 
     # ---------------------------------------------------------------- frames
@@ -176,7 +178,8 @@ class FrameEngine:
             k = f.index
             if not f.resolved:
                 window_closed = now >= self.frame_start(k) + self.window_fraction * self.dt
-                if len(f.beacons) == self.n_uav or (not self.lockstep and window_closed):
+                heard = len(f.beacons) + len(self.absent - f.beacons.keys())
+                if heard >= self.n_uav or (not self.lockstep and window_closed):
                     out += self._resolve(f)
                 else:
                     break
@@ -226,6 +229,11 @@ class FrameEngine:
         if self.scenario.problem is Problem.AOI:
             return all(math.isfinite(v) for v in b.velocity_ne_m_s)
         return 1 <= b.modulation <= self.scenario.channel.max_modulation
+
+    def set_absent(self, uav: int) -> None:
+        if not 0 <= uav < self.n_uav:
+            raise ValueError(f"UAV index {uav} is not in [0, {self.n_uav})")
+        self.absent.add(uav)
 
     def force_resolve(self, now: float) -> list[tuple[int, Message]]:
         """Resolve the current frame now, the silent UAVs' frames 'none' (a driver that gives up

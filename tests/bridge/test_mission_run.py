@@ -57,16 +57,6 @@ def test_mission_run_writes_metrics_logs_and_tlogs(tmp_path: Path) -> None:
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
 
 
-def test_mission_run_refuses_lockstep_clearly(tmp_path: Path) -> None:
-    run = subprocess.run(
-        [sys.executable, "-m", "scenarios.cli", "mission", "run", "demo", "--lockstep",
-         "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=60, cwd=ROOT,
-    )  # fmt: skip
-    assert run.returncode == 2 and "not supported yet" in run.stderr
-    assert "Traceback" not in run.stderr
-
-
 def _pids_matching(*needles: str) -> list[int]:
     pids = []
     for proc in Path("/proc").iterdir():
