@@ -51,7 +51,11 @@ def policy_names(problem: Problem | None = None) -> list[str]:
 
 
 def load_policy(name: str, scenario: Scenario) -> Policy:
-    """A policy by heuristic name (exported policy files come with the learners)."""
+    """A policy by heuristic name, or an exported policy file (policies.runtime.onnx_policy)."""
+    from policies.runtime.onnx_policy import OnnxPolicy, is_policy_file
+
+    if is_policy_file(name):
+        return OnnxPolicy(name, scenario)
     reg = _registry()
     key = name.strip().lower()
     if key not in reg:

@@ -149,3 +149,26 @@ def test_lockstep_mission_with_its_control_port_taken_fails_clearly(tmp_path: Pa
     assert run.returncode != 0
     assert "Traceback" not in run.stderr
     assert f"lockstep control port 127.0.0.1:{port}" in run.stdout + run.stderr
+
+
+def test_lockstep_mission_flies_an_exported_policy_file_as_eval_does(tmp_path: Path) -> None:
+    """A real ONNX file, run by onnxruntime in every companion process, decides exactly as it
+    does in `uasnet eval`: the companion's Observation (telemetry + radio) encodes like the
+    world's own."""
+    from tests.policy_files import write_linear_policy
+
+    scen = quiet_demo(tmp_path, duration_s=20.0)
+    sc = load_scenario(scen)
+    policy = write_linear_policy(tmp_path / "linear.onnx", sc, seed=7).path
+    out = tmp_path / "out"
+    run = mission(scen, out, "--policy", str(policy), "--seed", "3")
+    assert run.returncode == 0, run.stdout + run.stderr
+    substeps = round(sc.time.physics_hz * sc.time.dt_frame_s)
+    ev = run_episodes(sc, str(policy), 1, 3, progress=False, substeps=substeps)
+    records = read_records(out / "records.jsonl")
+    assert len(records) == 20
+    sensors = np.array([r.action.sensor[0] for r in records])
+    assert (sensors >= 0).any()  # it did schedule sensors
+    for name in (*COST_FIELDS, "aoi_mean_s"):
+        got = np.array([float(getattr(r.result, name)[0]) for r in records])
+        np.testing.assert_allclose(got, ev.per_frame[name][0], rtol=0, atol=1e-9, err_msg=name)
