@@ -53,9 +53,13 @@ class RunnerOptions:
     motion command is recomputed at every physics step (the scenario's physics_hz, as the
     world model does at its sub-steps) from that step's LOCAL_POSITION_NED, requested at
     twice the physics rate so that every step sends one."""
-    position_hz: float | None = None
-    """Ask the vehicle for LOCAL_POSITION_NED at this rate (SET_MESSAGE_INTERVAL; None: the
-    vehicle's default, or twice physics_hz in lockstep)."""
+    position_hz: float | None = 50.0
+    """Ask the vehicle for LOCAL_POSITION_NED at this rate (SET_MESSAGE_INTERVAL; PX4's
+    onboard default is 10 Hz; None: leave it). Lockstep: twice physics_hz."""
+    fresh_state: bool = True
+    """Real time: when a frame's scan arrives, decide on the next LOCAL_POSITION_NED (at
+    most 2 / position_hz later) rather than on the last one, so the decision and its
+    setpoint follow fresh telemetry."""
 
 
 @dataclass
@@ -277,11 +281,23 @@ class CompanionRunner:
                     f"UAV {self.uav}: no scan of frame {frame} from the radio within {limit:g} s"
                 )
 
+    def await_fresh_position(self) -> None:
+        """Real time: wait (briefly) for the position that follows the scan (fresh_state)."""
+        if self.opt.lockstep or not self.opt.fresh_state or not self.opt.position_hz:
+            return
+        st = self.vehicle.state
+        since = self.clock.now()
+        self.vehicle.wait_until(
+            lambda: st.local_time_s is not None and st.local_time_s >= since,
+            2.0 / self.opt.position_hz,
+        )
+
     def fly_frames(self, knowledge: Knowledge) -> None:
         frame = 0
         while frame < self.sc.frames:
             scan = self.wait_scan(frame)
             self.report.missed += scan.frame - frame
+            self.await_fresh_position()
             pos, vel = self.own_state()
             wp = -1 if self.loop is None else int(self.wp_index)
             wp_ne = None if self.loop is None else self.loop[wp]
@@ -340,9 +356,7 @@ class CompanionRunner:
         knowledge = Knowledge(survey)
         self.warm_up(knowledge)
         self.policy.reset(self.sc.run.seed)
-        position_hz = self.opt.position_hz
-        if position_hz is None and self.opt.lockstep:
-            position_hz = 2.0 * self.sc.time.physics_hz
+        position_hz = 2.0 * self.sc.time.physics_hz if self.opt.lockstep else self.opt.position_hz
         if position_hz is not None:
             out = self.vehicle.set_message_interval(LOCAL_POSITION_NED, position_hz)
             if not out.accepted and self.opt.lockstep:

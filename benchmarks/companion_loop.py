@@ -8,12 +8,13 @@
      t_tel   the last message from the vehicle handed to the link's listeners (wall clock,
              time.perf_counter) before the frame's decision (policy.act) starts;
      t_send  the first SET_POSITION_TARGET_LOCAL_NED written to the socket after the
-             frame's decision set it (the background link thread sends it on its next spin).
+             frame's decision set it (OffboardSession sends a changed setpoint at once).
    latency = t_send - t_tel; also its parts (telemetry -> decision start, policy.act, act ->
    setpoint set, set -> written), radio scan received -> setpoint written, the last input
    (telemetry or scan, whichever came later) -> setpoint written, and the spacing of the
-   vehicle's messages as the companion receives them (the decision is triggered by the radio
-   scan, so the telemetry's age at the decision is bounded by that spacing, not by the loop).
+   vehicle's messages as the companion receives them. The runner asks for LOCAL_POSITION_NED
+   at 50 Hz and, once a frame's radio scan is in, decides on the next one
+   (RunnerOptions.position_hz, fresh_state), so the latency is the loop's own work.
 2. Kalman filter update cost (autopilot_bridge/estimator.py PositionVelocityFilter): a
    position update, a horizontal-velocity update, both including the predict step.
 3. A full demo mission's wall time at x10 (`uasnet mission run`, a subprocess).

@@ -23,6 +23,9 @@ from tests.conftest import SCENARIO_DIR
 from tests.helpers import free_udp_block
 
 SPEEDUP = 10.0
+POSITION_HZ = 20.0
+"""Below the runner's 50 Hz default: here the fleet and three companions share one process
+(threads) and so one GIL, where a mission gives each its own process."""
 pytestmark = pytest.mark.timeout(120)
 
 
@@ -56,7 +59,8 @@ def fly(sc, policy: str, tmp_path: Path, radio_sc=None):
             with Vehicle.connect(f"udpin://127.0.0.1:{base + k}", timeout_s=20, clock=clock) as v:
                 runner = CompanionRunner(
                     sc, k, v, radio, load_policy(policy, sc), clock,
-                    DecisionLog(tmp_path / f"uav{k}.jsonl"), RunnerOptions(),
+                    DecisionLog(tmp_path / f"uav{k}.jsonl"),
+                    RunnerOptions(position_hz=POSITION_HZ),
                 )  # fmt: skip
                 reports[k] = runner.run()
         except Exception as exc:  # reported by the test below
@@ -75,15 +79,18 @@ def fly(sc, policy: str, tmp_path: Path, radio_sc=None):
         stop.set()
         th.join(timeout=10)
         records = list(fleet.radio.records)
+        # what each vehicle's API link streams LOCAL_POSITION_NED (32) at, in microseconds
+        intervals = [ep.streams[id(ep.links[0])].interval_us(32) for ep in fleet.endpoints]
         fleet.close()
-    return reports, errors, records
+    return reports, errors, records, intervals
 
 
 @pytest.mark.parametrize(("problem", "policy"), [("packet_loss", "lqca"), ("aoi", "max_aoi")])
 def test_companions_fly_a_short_mission(tmp_path: Path, problem: str, policy: str) -> None:
     sc = short_demo(problem)
-    reports, errors, records = fly(sc, policy, tmp_path)
+    reports, errors, records, intervals = fly(sc, policy, tmp_path)
     assert not errors, errors
+    assert intervals == [50_000] * 3  # the runner asked for its position at POSITION_HZ
     assert sorted(reports) == [0, 1, 2]
     for k, rep in reports.items():
         # real time: a companion that falls behind skips a frame rather than deciding late
@@ -108,7 +115,7 @@ def test_a_radio_for_another_scenario_is_refused(tmp_path: Path) -> None:
     sc = short_demo()
     other = scenario_from_dict({**sc.model_dump(mode="json"), "sensors": {
         **sc.model_dump(mode="json")["sensors"], "count": 12}})  # fmt: skip
-    reports, errors, _ = fly(sc, "chsa", tmp_path, radio_sc=other)
+    reports, errors, _, _ = fly(sc, "chsa", tmp_path, radio_sc=other)
     assert sorted(errors) == [0, 1, 2] and not reports
     for exc in errors.values():
         assert isinstance(exc, RunnerError)
