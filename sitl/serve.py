@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import signal
-import socket
 import sys
 import threading
 from pathlib import Path
@@ -328,14 +327,7 @@ def _serve_lockstep(
     duration: float | None,
     radio_wait_s: float = RADIO_WAIT_S,
 ) -> None:
-    ctl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        ctl.bind((bind, port))
-    except OSError as exc:
-        ctl.close()
-        raise OSError(
-            f"cannot bind the lockstep control port {bind}:{port}: {exc.strerror or exc}"
-        ) from exc
+    ctl = bind_control(bind, port)
     ctl.settimeout(0.02)
     print(
         f"uasnet sitl: lockstep control on udp {bind}:{port} ('step SECONDS', 'time', 'quit')",

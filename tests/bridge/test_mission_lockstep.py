@@ -53,6 +53,32 @@ def mission(
     )  # fmt: skip
 
 
+def start_mission(
+    scen: Path, out: Path, uav: int, frames: int
+) -> tuple[subprocess.Popen[str], int]:
+    """A lockstep mission in the background, returned once UAV `uav` has decided `frames`
+    frames; also the radio base port (companion k talks to radio_base + k)."""
+    import time
+
+    taken: set[int] = set()
+    api, radio = free_udp_block(3, taken), free_udp_block(3, taken)
+    gcs, control = free_udp_block(1, taken), free_udp_block(1, taken)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "scenarios.cli", "mission", "run", str(scen), "--lockstep",
+         "--out", str(out), "--api-base-port", str(api), "--gcs-port", str(gcs),
+         "--radio-base-port", str(radio), "--control-port", str(control), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+    )  # fmt: skip
+    partial = out / "decisions" / f"uav_{uav}.jsonl.partial"
+    t0 = time.monotonic()
+    while not (partial.exists() and len(partial.read_text().splitlines()) >= frames):
+        if time.monotonic() - t0 > 90 or proc.poll() is not None:
+            proc.kill()
+            raise AssertionError("the mission never got going")
+        time.sleep(0.05)
+    return proc, radio
+
+
 @pytest.mark.parametrize(("policy", "seed"), [("lqca", 1), ("chsa", 0)])
 def test_lockstep_mission_costs_equal_eval_frame_by_frame(
     tmp_path: Path, policy: str, seed: int
@@ -88,24 +114,10 @@ def test_lockstep_mission_goes_on_when_a_companion_dies(tmp_path: Path) -> None:
     radio stop waiting for it, the others fly every frame, its vehicle's failsafe acts."""
     import os
     import signal
-    import time
 
     scen = quiet_demo(tmp_path, duration_s=30.0)
     out = tmp_path / "out"
-    taken: set[int] = set()
-    api, radio = free_udp_block(3, taken), free_udp_block(3, taken)
-    gcs, control = free_udp_block(1, taken), free_udp_block(1, taken)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "scenarios.cli", "mission", "run", str(scen), "--lockstep",
-         "--out", str(out), "--api-base-port", str(api), "--gcs-port", str(gcs),
-         "--radio-base-port", str(radio), "--control-port", str(control), "--quiet"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-    )  # fmt: skip
-    partial = out / "decisions" / "uav_1.jsonl.partial"
-    t0 = time.monotonic()
-    while not (partial.exists() and len(partial.read_text().splitlines()) >= 5):
-        assert time.monotonic() - t0 < 90 and proc.poll() is None, "the mission never got going"
-        time.sleep(0.05)
+    proc, radio = start_mission(scen, out, uav=1, frames=5)
     from tests.bridge.test_mission_run import _pids_matching
 
     victims = _pids_matching("companion", f"udpout://127.0.0.1:{radio + 1}")
@@ -172,3 +184,17 @@ def test_lockstep_mission_flies_an_exported_policy_file_as_eval_does(tmp_path: P
     for name in (*COST_FIELDS, "aoi_mean_s"):
         got = np.array([float(getattr(r.result, name)[0]) for r in records])
         np.testing.assert_allclose(got, ev.per_frame[name][0], rtol=0, atol=1e-9, err_msg=name)
+
+
+def test_sigterm_stops_a_lockstep_mission_and_keeps_partial_results(tmp_path: Path) -> None:
+
+    scen = quiet_demo(tmp_path, duration_s=60.0)
+    out = tmp_path / "out"
+    proc, _ = start_mission(scen, out, uav=0, frames=3)
+    proc.terminate()
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stdout + stderr
+    assert "Traceback" not in stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["mission"]["interrupted"] is True and m["mission"]["lockstep"] is True
+    assert 3 <= m["mission"]["frames_recorded"] < 60
