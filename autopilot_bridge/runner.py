@@ -158,8 +158,10 @@ class CompanionRunner:
         self.control_hz = scenario.time.physics_hz if self.opt.lockstep else self.opt.control_hz
         self._motion_time: float | None = None
         if self.opt.lockstep:
-            clock.after_wake.append(self._read_telemetry)  # type: ignore[attr-defined]
-            clock.before_wait.append(self._control_step)  # type: ignore[attr-defined]
+            if not (hasattr(clock, "after_wake") and hasattr(clock, "before_wait")):
+                raise RunnerError("lockstep needs the LockstepClock (autopilot_bridge.lockstep)")
+            clock.after_wake.append(self._read_telemetry)
+            clock.before_wait.append(self._control_step)
 
     # ------------------------------------------------------------------ state
     def own_state(self) -> tuple[np.ndarray, np.ndarray]:

@@ -261,6 +261,24 @@ class Fleet:
         if config.start == "now":
             self.radio.start_episode()
 
+    # ------------------------------------------------------------------ faults
+    def set_link_fault(
+        self,
+        k: int,
+        blackout_s: float | None = None,
+        loss: float | None = None,
+        links: tuple[str, ...] = ("API", "GCS"),
+        seed: int | None = None,
+    ) -> None:
+        """Fault vehicle k's links (by name): a blackout of blackout_s simulated seconds from
+        now, both directions, and/or a datagram loss probability (sitl.mavlink.link)."""
+        if not 0 <= k < self.n:
+            raise FleetError(f"vehicle index {k} is not in 0..{self.n - 1}")
+        until = None if blackout_s is None else self.t + float(blackout_s)
+        for link in self.endpoints[k].links:
+            if link.name in links:
+                link.fault(until, loss, seed)
+
     # ---------------------------------------------------------------- stepping
     @property
     def held(self) -> bool:

@@ -28,6 +28,12 @@ radio stops waiting for its UAV's beacon; its vehicle flies on, and its failsafe
 when the setpoints stop. If every companion waits at a radio frame that still lacks a
 beacon and nothing is on its way, the frame is resolved after `radio_wait_s` wall
 seconds with the silent UAVs idle (`stats.forced_frames`).
+
+Ordering: a wake-up leaves after the telemetry it follows, and a companion's "wait" after
+the setpoints it sent, each on another socket. Over loopback, Linux hands a UDP datagram
+to the receiving socket within the sending call, so they arrive in that order. Across a
+real network they might not: a late setpoint then acts one physics step later, and a run
+stays valid but may not repeat to the last bit.
 """
 
 from __future__ import annotations

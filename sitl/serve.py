@@ -99,6 +99,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="stop after this many simulated seconds (default: run until stopped)",
     )
     parser.add_argument(
+        "--link-loss",
+        type=float,
+        default=0.0,
+        help="drop this share of the datagrams on every vehicle link, each way, at random "
+        "(seeded by run.seed; for testing clients); default 0",
+    )
+    parser.add_argument(
         "--radio",
         action="store_true",
         help="also serve each UAV's sensor radio (component 158) on radio_base_port + k",
@@ -191,6 +198,8 @@ def _run(args: argparse.Namespace) -> int:
                 f"--companions must be in 1..{scenario.fleet.count} (the scenario's fleet), "
                 f"got {args.companions}"
             )
+    if not 0.0 <= args.link_loss < 1.0:
+        return _error(f"--link-loss must be a probability in [0, 1), got {args.link_loss}")
     if not args.companion_timeout_s > 0:
         return _error(f"--companion-timeout-s must be > 0, got {args.companion_timeout_s}")
     radio = None
@@ -213,6 +222,11 @@ def _run(args: argparse.Namespace) -> int:
         fleet = Fleet(scenario, config, radio=radio)
     except (FleetError, OSError, ValueError) as exc:
         return _error(str(exc))
+    if args.link_loss > 0:
+        for k in range(fleet.n):
+            fleet.set_link_fault(
+                k, loss=args.link_loss, seed=(scenario.run.seed & 0xFFFFFFFF) * 256 + k
+            )
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -227,6 +241,7 @@ def _run(args: argparse.Namespace) -> int:
             f"API link -> {config.peer_address}:{api}-{api + n - 1}, GCS link -> "
             f"{config.peer_address}:{gcs}; "
             + ("lockstep" if args.lockstep else f"speed-up {speedup:g}x")
+            + (f"; losing {args.link_loss:.0%} of the datagrams" if args.link_loss else "")
             + (f"; tlogs in {config.tlog_dir}" if config.tlog_dir else ""),
             flush=True,
         )

@@ -154,6 +154,8 @@ class VehicleEndpoint(Services):
 
     def tick(self, now: float) -> None:
         """After the physics step: pending commands, mission timeouts, events, telemetry."""
+        for link in self.links:
+            link.now = now  # the time its sends are stamped (tlog) and faulted at
         if self.commands.pending is not None:
             self.commands.tick(now)
         if self.mission.uploading:

@@ -4,15 +4,23 @@ The link sends to its default peer (PX4 convention: 127.0.0.1:14540+k for the
 API link, 127.0.0.1:14550 for the GCS link) and to whoever has talked to it
 recently, so clients connecting with udpin on the default port and clients
 connecting with udpout to the vehicle's own port both work.
+
+Faults, for testing clients (`Link.fault`, `Fleet.set_link_fault`, `serve --link-loss`):
+a blackout drops every datagram in both directions until a simulated time, and a loss
+probability drops each datagram independently (a seeded generator, so a lockstep run
+repeats). Dropped datagrams are counted (`stats.dropped_out`, `stats.dropped_in`); the
+tlog still records what the vehicle sent and only what it received.
 """
 
 from __future__ import annotations
 
+import math
 import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from sitl.mavlink.signing import SignatureVerifier, timestamp_now
@@ -34,6 +42,20 @@ class LinkStats:
     sent: int = 0
     parse_errors: int = 0
     send_errors: int = 0
+    dropped_out: int = 0
+    """Datagrams the fault model dropped on the way out."""
+    dropped_in: int = 0
+    """... and on the way in."""
+
+
+@dataclass
+class LinkFault:
+    """What the link does wrong on purpose (default: nothing)."""
+
+    blackout_until_s: float = -math.inf
+    """Simulated time until which nothing goes through, either way."""
+    loss: float = 0.0
+    """Probability that a datagram is lost, each way, independently."""
 
 
 class Link:
@@ -81,6 +103,28 @@ class Link:
         self.tlog_outgoing = tlog_outgoing
         self.stats = LinkStats()
         self.now = 0.0
+        self.faults = LinkFault()
+        self._fault_rng = np.random.default_rng([sysid, compid, len(name)])
+
+    def fault(self, blackout_until_s: float | None = None, loss: float | None = None,
+              seed: int | None = None) -> LinkFault:  # fmt: skip
+        """Set a blackout (until that simulated time) and/or a loss probability in [0, 1];
+        `seed` reseeds the loss draws. Returns the link's faults now."""
+        if loss is not None:
+            if not 0.0 <= loss <= 1.0:
+                raise ValueError(f"link loss must be a probability in [0, 1], got {loss}")
+            self.faults.loss = float(loss)
+        if blackout_until_s is not None:
+            self.faults.blackout_until_s = float(blackout_until_s)
+        if seed is not None:
+            self._fault_rng = np.random.default_rng(seed)
+        return self.faults
+
+    def _dropped(self) -> bool:
+        f = self.faults
+        if self.now < f.blackout_until_s:
+            return True
+        return f.loss > 0.0 and bool(self._fault_rng.random() < f.loss)
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -94,6 +138,9 @@ class Link:
         self.stats.sent += 1
         if self.tlog is not None and self.tlog_outgoing:
             self.tlog.write(self.now, buf)
+        if self._dropped():
+            self.stats.dropped_out += 1
+            return
         self._sendto(buf, self.default_peer)
         for peer in self.peers:
             if peer != self.default_peer:
@@ -117,6 +164,9 @@ class Link:
                 break
             except OSError:
                 continue  # ConnectionRefused from an ICMP error: not ours to care about
+            if self._dropped():
+                self.stats.dropped_in += 1
+                continue
             try:
                 msgs = self.rx.parse_buffer(data) or []
             except Exception:  # pymavlink raises assorted errors on hostile input

@@ -164,14 +164,11 @@ def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
         while not (partial.exists() and len(partial.read_text().splitlines()) >= 5):
             assert time.monotonic() - t0 < 60, "the mission never got going"
             time.sleep(0.02)
-        link = fleet.endpoints[0].links[0]
-        send, receive = link.send, link.receive
-        link.send = lambda msg: None
-        link.receive = lambda now: (receive(now), [])[1]
-        time.sleep(4.0 / SPEEDUP)
+        fleet.set_link_fault(0, blackout_s=4.0)  # the SITL's fault injection, both ways
+        time.sleep(3.5 / SPEEDUP)
         mode_during = fleet.autopilots[0].mode.name
-        link.send, link.receive = send, receive
         w.join(timeout=90)
+        dropped = fleet.endpoints[0].links[0].stats
     finally:
         stop.set()
         th.join(timeout=10)
@@ -179,5 +176,6 @@ def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
     assert "error" not in result, result
     rep = result["report"]
     assert mode_during == "AUTO_LOITER"  # the vehicle's own failsafe held it
+    assert dropped.dropped_in > 20 and dropped.dropped_out > 50  # 4 s of setpoints, telemetry
     assert rep.link_losses == 1 and rep.ended == "completed"
     assert rep.frames + rep.missed == sc.frames

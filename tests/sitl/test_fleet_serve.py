@@ -112,6 +112,29 @@ def test_serve_bad_scenario_is_one_clear_message(tmp_path: Path) -> None:
     )
 
 
+def test_serve_link_loss_drops_datagrams_and_refuses_nonsense(tmp_path: Path) -> None:
+    api = free_port_block(1)
+    sc = write_scenario(tmp_path, 1, api_base_port=api, gcs_port=free_udp_port())
+    for bad in ("1.5", "-0.1"):
+        p = serve(str(sc), "--no-tlog", "--link-loss", bad)
+        _out, err = p.communicate(timeout=30)
+        assert p.returncode == 2 and "--link-loss must be a probability" in err
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api}", source_system=255)
+    p = serve(str(sc), "--no-tlog", "--speedup", "5", "--link-loss", "0.5")
+    try:
+        heartbeats, t0 = 0, time.monotonic()
+        while time.monotonic() - t0 < 4.0:  # 20 s simulated: 20 heartbeats sent at 1 Hz
+            if conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is not None:
+                heartbeats += 1
+        p.send_signal(signal.SIGTERM)
+        out, err = p.communicate(timeout=15)
+    finally:
+        conn.close()
+    assert p.returncode == 0, err
+    assert "losing 50% of the datagrams" in out
+    assert 3 <= heartbeats <= 16, heartbeats  # about half of ~20 got through
+
+
 def test_serve_port_in_use_is_one_clear_message(tmp_path: Path) -> None:
     base = free_port_block(4)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as blocker:
