@@ -84,13 +84,12 @@ class LockstepClock:
             pass  # the reply wait below reports a dead fleet
 
     def _reply(self, timeout_s: float) -> str | None:
-        """The next datagram from the fleet within timeout_s wall seconds (None: none)."""
+        """The next datagram from the fleet within timeout_s wall seconds (None: none).
+        Raises ConnectionRefusedError when nobody listens on the control port (ICMP)."""
         self._sock.settimeout(max(timeout_s, 1e-3))
         try:
             return self._sock.recv(256).decode(errors="replace").strip()
         except (TimeoutError, BlockingIOError):
-            return None
-        except OSError:  # ICMP port unreachable: nobody listens there (yet)
             return None
 
     def _time_from(self, reply: str) -> float:
@@ -108,7 +107,11 @@ class LockstepClock:
         deadline = self._wall() + timeout_s
         while self._wall() < deadline:
             self._send(f"hello {self.uav}")
-            reply = self._reply(min(HELLO_RETRY_S, deadline - self._wall()))
+            try:
+                reply = self._reply(min(HELLO_RETRY_S, deadline - self._wall()))
+            except ConnectionRefusedError:  # not listening yet: the fleet may be starting
+                time.sleep(min(HELLO_RETRY_S, max(deadline - self._wall(), 0.0)))
+                continue
             if reply is not None:
                 return self._time_from(reply)
         self._sock.close()
@@ -132,7 +135,12 @@ class LockstepClock:
         self._send(f"wait {until!r}")
         deadline = self._wall() + self.wake_timeout_s
         while True:
-            reply = self._reply(deadline - self._wall())
+            try:
+                reply = self._reply(deadline - self._wall())
+            except ConnectionRefusedError:
+                raise LockstepError(
+                    f"the lockstep fleet at {self._where} is gone (its control port is closed)"
+                ) from None
             if reply is not None:
                 break
             if self._wall() >= deadline:

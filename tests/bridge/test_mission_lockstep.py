@@ -118,7 +118,7 @@ def test_lockstep_mission_goes_on_when_a_companion_dies(tmp_path: Path) -> None:
     scen = quiet_demo(tmp_path, duration_s=30.0)
     out = tmp_path / "out"
     proc, radio = start_mission(scen, out, uav=1, frames=5)
-    from tests.bridge.test_mission_run import _pids_matching
+    from tests.bridge.test_mission_run import _pids_matching, statustexts
 
     victims = _pids_matching("companion", f"udpout://127.0.0.1:{radio + 1}")
     assert len(victims) == 1
@@ -133,12 +133,7 @@ def test_lockstep_mission_goes_on_when_a_companion_dies(tmp_path: Path) -> None:
     assert not records[-1].beaconed[1]
     fleet_log = (out / "logs" / "fleet.log").read_text()
     assert "companion of UAV 1 dropped by the mission" in fleet_log
-    from pymavlink import mavutil
-
-    log = mavutil.mavlink_connection(str(out / "tlogs" / "vehicle_2.tlog"))
-    texts = []
-    while (msg := log.recv_match(type="STATUSTEXT")) is not None:
-        texts.append(msg.text)
+    texts = statustexts(out / "tlogs" / "vehicle_2.tlog")
     assert any("offboard setpoints lost" in t for t in texts), texts
 
 

@@ -57,6 +57,17 @@ def test_mission_run_writes_metrics_logs_and_tlogs(tmp_path: Path) -> None:
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
 
 
+def statustexts(tlog: Path) -> list[str]:
+    """Every STATUSTEXT a vehicle sent, from its tlog (pymavlink reads it)."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(tlog))
+    texts = []
+    while (msg := log.recv_match(type="STATUSTEXT")) is not None:
+        texts.append(msg.text)
+    return texts
+
+
 def _pids_matching(*needles: str) -> list[int]:
     pids = []
     for proc in Path("/proc").iterdir():
@@ -112,12 +123,7 @@ def test_a_companion_that_dies_leaves_its_vehicle_to_the_failsafe(tmp_path: Path
     others = [c for c in m["mission"]["companions"] if c["uav"] != 1]
     assert all(c["exit_code"] == 0 for c in others)
     # vehicle 2 (UAV 1) saw its setpoint stream stop and went to its failsafe
-    from pymavlink import mavutil
-
-    log = mavutil.mavlink_connection(str(out / "tlogs" / "vehicle_2.tlog"))
-    texts = []
-    while (msg := log.recv_match(type="STATUSTEXT")) is not None:
-        texts.append(msg.text)
+    texts = statustexts(out / "tlogs" / "vehicle_2.tlog")
     assert any("offboard setpoints lost" in t for t in texts), texts
 
 
