@@ -91,6 +91,14 @@ def param_specs(scenario: Scenario, sysid: int, gps_noise_m: float) -> list[Para
         ParamSpec(
             "SIM_GPS_NOISE", REAL32, gps_noise_m, "GPS_RAW_INT position noise sigma (m)", 0, 100
         ),
+        ParamSpec(
+            "SIM_GPS_VNOISE",
+            REAL32,
+            gps_noise_m / 3.0,
+            "GPS_RAW_INT ground-velocity noise sigma per axis (m/s; default SIM_GPS_NOISE / 3)",
+            0,
+            20,
+        ),
         ParamSpec("MAV_SYS_ID", INT32, sysid, "system id (read-only here)", sysid, sysid),
         ParamSpec("MAV_TYPE", INT32, mav.MAV_TYPE_QUADROTOR, "vehicle type (read-only)", 2, 2),
         ParamSpec("SYS_AUTOSTART", INT32, 10015, "airframe (read-only)", 10015, 10015),

@@ -237,9 +237,13 @@ class Telemetry:
             lat += math.degrees(dn / 6_378_137.0)
             lon += math.degrees(de / (6_378_137.0 * math.cos(math.radians(lat))))
             alt -= 1.5 * dd
-        v = ap.vel
-        speed = math.hypot(v[0], v[1])
-        cog = round(math.degrees(math.atan2(v[1], v[0])) % 360 * 100) if speed > 0.2 else 65535
+        vn, ve = ap.vel[0], ap.vel[1]
+        sigma_v = ap.p("SIM_GPS_VNOISE")
+        if sigma_v > 0:  # the receiver's Doppler velocity: noisy like its position
+            dvn, dve = self.rng.normal(0.0, sigma_v, 2)
+            vn, ve = vn + dvn, ve + dve
+        speed = math.hypot(vn, ve)
+        cog = round(math.degrees(math.atan2(ve, vn)) % 360 * 100) if speed > 0.2 else 65535
         eph = max(round(sigma * 100), 30)
         return mav.MAVLink_gps_raw_int_message(
             int(ap.now * 1e6),

@@ -109,8 +109,8 @@ def fly_and_measure(sim: LockstepSim, gps_velocity: bool) -> dict[str, float]:
 def test_kalman_filter_beats_raw_gps_position(make_sim) -> None:
     """GPS_RAW_INT positions only (sigma 2 m horizontal, 3 m vertical, 5 Hz) -> filter.
 
-    Measured on this flight (lockstep, deterministic): raw GPS RMS 4.11 m (3D),
-    filtered 2.10 m (ratio 0.51); horizontal 2.90 -> 1.46 m; velocity RMS 2.30 m/s
+    Measured on this flight (lockstep, deterministic): raw GPS RMS 4.17 m (3D),
+    filtered 2.10 m (ratio 0.50); horizontal 2.92 -> 1.65 m; velocity RMS 2.36 m/s
     (the legs change velocity by up to 9 m/s in a few tenths of a second).
     """
     r = fly_and_measure(make_sim(gps_noise_m=GPS_SIGMA_M), gps_velocity=False)
@@ -120,10 +120,11 @@ def test_kalman_filter_beats_raw_gps_position(make_sim) -> None:
 
 
 def test_kalman_filter_with_gps_velocity(make_sim) -> None:
-    """GPS positions plus ground speed and course (exact in the SITL, fused with sigma 0.5 m/s).
+    """GPS positions plus ground speed and course (noisy in the SITL, SIM_GPS_VNOISE = 2/3 m/s
+    per axis here; fused with sigma 0.5 m/s).
 
-    Measured: raw 4.11 m -> filtered 1.69 m 3D (ratio 0.41); horizontal 2.90 -> 0.76 m
-    (ratio 0.26); velocity RMS 1.25 m/s (mostly the unobserved vertical).
+    Measured: raw 4.17 m -> filtered 1.43 m 3D (ratio 0.34); horizontal 2.92 -> 0.60 m
+    (ratio 0.21); velocity RMS 1.29 m/s (mostly the unobserved vertical).
     """
     r = fly_and_measure(make_sim(gps_noise_m=GPS_SIGMA_M), gps_velocity=True)
     assert r["est"] < 0.6 * r["raw"]
