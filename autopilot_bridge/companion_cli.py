@@ -28,6 +28,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="run on the lockstep fleet's simulated time, joining its control port "
         "(`uasnet sitl serve --lockstep --companions N`); --speedup is then ignored",
     )
+    p.add_argument(
+        "--signing-key",
+        metavar="HEX",
+        help="MAVLink 2 signing key, 64 hex characters (default: the scenario's "
+        "network.signing_key_hex; none: unsigned)",
+    )
     p.add_argument("--log", help="decision log (JSON lines), written atomically at the end")
     p.add_argument("--hold-at-end", action="store_true", help="hold instead of returning to land")
     p.add_argument("--timeout", type=float, default=10.0,
@@ -62,6 +68,7 @@ def run_companion(scenario: Any, args: argparse.Namespace) -> int:
         return 2
     speedup = args.speedup if args.speedup is not None else scenario.run.speedup
     lockstep = args.lockstep is not None
+    key = args.signing_key or scenario.network.signing_key_hex
     try:
         clock = (
             LockstepClock(args.lockstep, args.uav, join_timeout_s=args.timeout)
@@ -71,7 +78,9 @@ def run_companion(scenario: Any, args: argparse.Namespace) -> int:
         try:
             radio = RadioClient(args.radio, sysid=1 + args.uav, clock=clock)
             try:
-                with Vehicle.connect(args.connect, timeout_s=args.timeout, clock=clock) as vehicle:
+                with Vehicle.connect(
+                    args.connect, timeout_s=args.timeout, clock=clock, signing_key=key
+                ) as vehicle:
                     runner = CompanionRunner(
                         scenario, args.uav, vehicle, radio, policy, clock, DecisionLog(args.log),
                         RunnerOptions(land_at_end=not args.hold_at_end, lockstep=lockstep),

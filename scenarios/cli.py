@@ -60,6 +60,12 @@ def _companion(args: argparse.Namespace) -> int:
     return run_companion(load_scenario(args.scenario), args)
 
 
+def _radio_serve(args: argparse.Namespace) -> int:
+    from sitl.radio.standalone_cli import run
+
+    return run(args)
+
+
 def _sitl_serve(args: argparse.Namespace) -> int:
     from sitl.serve import run
 
@@ -125,6 +131,16 @@ def build_parser() -> argparse.ArgumentParser:
     else:
         add_arguments(serve)
     serve.set_defaults(func=_sitl_serve)
+
+    radio = sub.add_parser("radio", help="the simulated sensor radio on its own")
+    radio_sub = radio.add_subparsers(dest="radio_command", required=True, metavar="ACTION")
+    rserve = radio_sub.add_parser(
+        "serve", help="serve the sensor radios for vehicles simulated elsewhere (PX4 SITL)"
+    )
+    from sitl.radio.standalone_cli import add_arguments as radio_arguments
+
+    radio_arguments(rserve)
+    rserve.set_defaults(func=_radio_serve)
     return p
 
 

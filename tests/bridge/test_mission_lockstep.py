@@ -193,3 +193,17 @@ def test_sigterm_stops_a_lockstep_mission_and_keeps_partial_results(tmp_path: Pa
     m = json.loads((out / "metrics.json").read_text())
     assert m["mission"]["interrupted"] is True and m["mission"]["lockstep"] is True
     assert 3 <= m["mission"]["frames_recorded"] < 60
+
+
+def test_a_signed_mission_signs_every_companion_link(tmp_path: Path) -> None:
+    """network.signing_key_hex set: the fleet refuses unsigned messages, the companions sign
+    with the scenario's key (`--signing-key` overrides it), the mission flies."""
+    data = yaml.safe_load(quiet_demo(tmp_path, duration_s=5.0).read_text())
+    data["network"] = {"signing_key_hex": "ab" * 32}
+    scen = tmp_path / "signed.yaml"
+    scen.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    run = mission(scen, out)
+    assert run.returncode == 0, run.stdout + run.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["mission"]["frames_recorded"] == 5 and m["mission"]["failed_companions"] == []
