@@ -3,8 +3,9 @@ without `--radio`. `uasnet radio serve SCENARIO --vehicles URL`.
 
 The radio (sitl.radio.endpoint, the same frames and channel as everywhere) needs the
 vehicles' positions; here they come from the vehicles' own MAVLink telemetry: every
-GLOBAL_POSITION_INT of system 1+k is UAV k's position (about the scenario's area.home,
-which must be the vehicles' home, e.g. PX4_HOME_LAT / LON / ALT) and velocity,
+GLOBAL_POSITION_INT of system first_sysid + k (default 1 + k) is UAV k's position (about
+the scenario's area.home, which must be the vehicles' home, e.g. PX4_HOME_LAT / LON /
+ALT) and velocity,
 extrapolated along that velocity to the moment the radio asks. The radio runs in real
 time x `speedup` (the vehicles' simulator's), with beacon windows as in a real-time
 mission. Its episode starts once every UAV is airborne at fleet.altitude_m
@@ -51,9 +52,21 @@ class VehicleView:
 
 class TelemetryPositions:
     """UAV positions from MAVLink telemetry: one or more links (pymavlink URLs such as
-    udpin:0.0.0.0:14550), messages of system 1+k are UAV k's."""
+    udpin:0.0.0.0:14550), messages of system first_sysid + k are UAV k's."""
 
-    def __init__(self, scenario: Scenario, urls: list[str], now: Callable[[], float]) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        urls: list[str],
+        now: Callable[[], float],
+        first_sysid: int = 1,
+    ) -> None:
+        if not 1 <= first_sysid <= 255 - scenario.fleet.count:
+            raise ValueError(
+                f"first system id {first_sysid}: the {scenario.fleet.count} vehicles need ids "
+                "in 1..254"
+            )
+        self.first_sysid = first_sysid
         self.scenario = scenario
         self.n = scenario.fleet.count
         self.views = [VehicleView() for _ in range(self.n)]
@@ -90,7 +103,7 @@ class TelemetryPositions:
         return n
 
     def _take(self, msg: Any) -> None:
-        k = msg.get_srcSystem() - 1
+        k = msg.get_srcSystem() - self.first_sysid
         if not 0 <= k < self.n or msg.get_srcComponent() != 1:
             return
         view = self.views[k]
@@ -144,12 +157,13 @@ class StandaloneRadio:
         seed: int | None = None,
         records_path: Path | None = None,
         altitude_tolerance_m: float = 1.0,
+        first_sysid: int = 1,
     ) -> None:
         if start not in ("airborne", "offboard", "now"):
             raise ValueError(f"radio start must be airborne, offboard or now, got {start!r}")
         self.scenario = scenario
         self.clock = ScaledClock(speedup)
-        self.vehicles = TelemetryPositions(scenario, vehicle_urls, self.clock.now)
+        self.vehicles = TelemetryPositions(scenario, vehicle_urls, self.clock.now, first_sysid)
         try:
             self.endpoint = RadioEndpoint(
                 scenario,

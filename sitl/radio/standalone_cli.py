@@ -33,6 +33,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="offboard",
         help="when the episode starts (default: every UAV airborne and in OFFBOARD)",
     )
+    p.add_argument(
+        "--first-sysid",
+        type=int,
+        default=1,
+        help="UAV k is MAVLink system first-sysid + k (default 1; PX4's Gazebo Classic "
+        "multi-vehicle script starts at 2)",
+    )
     p.add_argument("--seed", type=int, help="the episode's seed (default: run.seed)")
     p.add_argument("--records", help="write the frame records (JSON lines) here")
 
@@ -57,7 +64,14 @@ def run(args: argparse.Namespace) -> int:
     try:
         urls = [pymavlink_url(u) for u in args.vehicles]
         radio = StandaloneRadio(
-            scenario, urls, args.speedup, args.radio_base_port, args.start, args.seed, records
+            scenario,
+            urls,
+            args.speedup,
+            args.radio_base_port,
+            args.start,
+            args.seed,
+            records,
+            first_sysid=args.first_sysid,
         )
     except (ValueError, RadioError, OSError) as exc:
         return _error(str(exc))

@@ -94,9 +94,7 @@ def test_companions_fly_against_an_external_sitl_with_the_standalone_radio(
 
 
 def test_positions_come_from_global_position_int_and_are_extrapolated(tmp_path: Path) -> None:
-    scen = tmp_path / "short.yaml"
-    scen.write_text(SHORT)
-    sc = load_scenario(scen)
+    sc = load_scenario_text(tmp_path)
     port = free_udp_block(1)
     t = [100.0]
     view = TelemetryPositions(sc, [f"udpin:127.0.0.1:{port}"], lambda: t[0])
@@ -121,9 +119,18 @@ def test_positions_come_from_global_position_int_and_are_extrapolated(tmp_path: 
         view.close()
 
 
+def load_scenario_text(tmp_path: Path):  # type: ignore[no-untyped-def]
+    scen = tmp_path / "short.yaml"
+    scen.write_text(SHORT)
+    return load_scenario(scen)
+
+
 def test_bad_vehicle_urls_and_scenarios_are_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="expected udpin://HOST:PORT"):
         pymavlink_url("tcp://127.0.0.1:5760")
+    sc = load_scenario_text(tmp_path)
+    with pytest.raises(ValueError, match=r"need ids in 1\.\.254"):
+        TelemetryPositions(sc, [], lambda: 0.0, first_sysid=254)
     run = subprocess.run([*CLI, "radio", "serve", str(tmp_path / "none.yaml"), "--vehicles",
                           "udpin://127.0.0.1:0"], capture_output=True, text=True, timeout=60,
                          cwd=ROOT)  # fmt: skip
