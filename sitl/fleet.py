@@ -275,9 +275,9 @@ class Fleet:
         if not 0 <= k < self.n:
             raise FleetError(f"vehicle index {k} is not in 0..{self.n - 1}")
         until = None if blackout_s is None else self.t + float(blackout_s)
-        for link in self.endpoints[k].links:
-            if link.name in links:
-                link.fault(until, loss, seed)
+        for i, link in enumerate(self.endpoints[k].links):
+            if link.name in links:  # one loss stream per link
+                link.fault(until, loss, None if seed is None else [seed, i])
 
     # ---------------------------------------------------------------- stepping
     @property

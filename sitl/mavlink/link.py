@@ -107,7 +107,7 @@ class Link:
         self._fault_rng = np.random.default_rng([sysid, compid, len(name)])
 
     def fault(self, blackout_until_s: float | None = None, loss: float | None = None,
-              seed: int | None = None) -> LinkFault:  # fmt: skip
+              seed: int | list[int] | None = None) -> LinkFault:  # fmt: skip
         """Set a blackout (until that simulated time) and/or a loss probability in [0, 1];
         `seed` reseeds the loss draws. Returns the link's faults now."""
         if loss is not None:
