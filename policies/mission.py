@@ -171,8 +171,9 @@ def fly_mission(
             companions.append(CompanionProcess(k, _spawn(cmd, log), log, decisions))
         climb_s = scenario.fleet.altitude_m / scenario.fleet.limits.v_up_max_m_s
         sim_s = climb_s + scenario.time.duration_s + 60.0
-        # lockstep runs as fast as the companions and the fleet can go: at least x2 here
-        budget = (sim_s / 2.0 if lockstep else sim_s / speedup) + 60.0
+        # lockstep runs as fast as the companions and the fleet can go (x4-x7 on a 2-CPU
+        # machine); the budget only assumes real time
+        budget = (sim_s if lockstep else sim_s / speedup) + 60.0
         deadline = time.monotonic() + budget
         dropped: set[int] = set()
         bar = tqdm(total=scenario.frames, desc=f"mission {scenario.name}", unit="frame",

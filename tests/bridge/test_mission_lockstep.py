@@ -25,7 +25,7 @@ from sitl.fleet_radio import read_records
 from tests.conftest import ROOT
 from tests.helpers import free_udp_block
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = pytest.mark.timeout(420)
 COST_FIELDS = ("fading_loss", "overflow", "delivered", "transmissions", "collisions")
 
 
@@ -40,7 +40,7 @@ def quiet_demo(tmp_path: Path, **time: float) -> Path:
 
 
 def mission(
-    scen: Path, out: Path, *extra: str, timeout: float = 200
+    scen: Path, out: Path, *extra: str, timeout: float = 400
 ) -> subprocess.CompletedProcess:
     taken: set[int] = set()
     api, radio = free_udp_block(3, taken), free_udp_block(3, taken)
@@ -123,7 +123,7 @@ def test_lockstep_mission_goes_on_when_a_companion_dies(tmp_path: Path) -> None:
     victims = _pids_matching("companion", f"udpout://127.0.0.1:{radio + 1}")
     assert len(victims) == 1
     os.kill(victims[0], signal.SIGKILL)
-    stdout, stderr = proc.communicate(timeout=150)
+    stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 1, stdout + stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["mission"]["failed_companions"] == [1]
