@@ -42,6 +42,13 @@ BASE = ["--scenario", "scenarios/demo.yaml", "--timeout", "2"]
           "--uav", "7"], 2, "UAVs 0..2"),
         (["--connect", "udpin://127.0.0.1:{free}", "--radio", "udpout://127.0.0.1:9",
           "--uav", "0", "--policy", "rstd"], 2, "aoi problem"),
+        (["--connect", "udpin://127.0.0.1:{free}", "--radio", "udpout://127.0.0.1:9",
+          "--uav", "0", "--lockstep", "127.0.0.1:{free}"], 1,
+         "no answer from the lockstep control port"),
+        (["--connect", "udpin://127.0.0.1:{free}", "--radio", "udpout://127.0.0.1:9",
+          "--uav", "0", "--lockstep", "serial:///dev/x"], 1, "expected HOST:PORT"),
+        (["--connect", "udpin://127.0.0.1:{free}", "--radio", "udpout://127.0.0.1:9",
+          "--uav", "0", "--signing-key", "abc"], 1, "signing key must be"),
     ],
 )  # fmt: skip
 def test_bad_input_is_one_clear_error(args: list[str], code: int, needle: str) -> None:
