@@ -7,6 +7,7 @@ import socket
 import subprocess
 import sys
 import time
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
@@ -122,17 +123,22 @@ def test_serve_link_loss_drops_datagrams_and_refuses_nonsense(tmp_path: Path) ->
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api}", source_system=255)
     p = serve(str(sc), "--no-tlog", "--speedup", "5", "--link-loss", "0.5")
     try:
-        heartbeats, t0 = 0, time.monotonic()
-        while time.monotonic() - t0 < 4.0:  # 20 s simulated: 20 heartbeats sent at 1 Hz
-            if conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is not None:
-                heartbeats += 1
+        seqs: list[int] = []
+        t0 = time.monotonic()
+        while len(seqs) < 300 and time.monotonic() - t0 < 30:
+            m = conn.recv_match(blocking=True, timeout=0.5)
+            if m is not None and m.get_srcSystem() == 1:
+                seqs.append(m.get_seq())
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=15)
     finally:
         conn.close()
     assert p.returncode == 0, err
     assert "losing 50% of the datagrams" in out
-    assert 3 <= heartbeats <= 16, heartbeats  # about half of ~20 got through
+    # the link's sequence numbers count what the vehicle sent; the gaps are what was lost
+    sent = 1 + sum((b - a) % 256 for a, b in pairwise(seqs))
+    assert len(seqs) >= 100, len(seqs)
+    assert 0.35 < 1 - len(seqs) / sent < 0.65, (len(seqs), sent)
 
 
 def test_serve_port_in_use_is_one_clear_message(tmp_path: Path) -> None:
