@@ -18,6 +18,7 @@ Protocol: UDP text datagrams on the control port, one command per datagram.
     anyone    -> fleet   "drop K"     UAV K's companion is gone (its process exited)
                          "time"       -> "ok T"
                          "quit"       -> "bye"
+                         "fault ..."  link faults (sitl.control)
 
 T and U are seconds of simulated time, written exactly (Python's float repr). Time
 does not move before `expected` companions have joined, nor after every one has left.
@@ -44,6 +45,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
+
+from sitl.control import fault_command
 
 if TYPE_CHECKING:
     from sitl.fleet import Fleet
@@ -182,6 +185,8 @@ class LockstepHub:
                 return f"error wait needs a simulated time in seconds, got {args[0]!r}"
             member.waiting, member.until_s, member.since_s = True, until, t
             return None
+        if cmd == "fault":
+            return fault_command(self.fleet, args)
         if cmd == "step":
             return "error time is driven by the companions here (serve --companions)"
         return f"error unknown command {line.strip()[:40]!r}"

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import socket
 import sys
 import threading
 from pathlib import Path
@@ -26,6 +27,7 @@ from types import FrameType
 
 from scenarios import ScenarioError, load_scenario
 from sitl.clock import ScaledClock
+from sitl.control import fault_command
 from sitl.fleet import Fleet, FleetConfig, FleetError
 from sitl.fleet_radio import FleetRadioConfig
 from sitl.lockstep import DEFAULT_SILENCE_S, LockstepHub, bind_control
@@ -69,7 +71,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--control-port",
         type=int,
         default=None,
-        help="UDP port of the lockstep control (default: api_base_port - 1)",
+        help="UDP port of the control commands (lockstep: default api_base_port - 1; real "
+        "time: only if given, for 'time', 'fault ...' and 'quit')",
     )
     parser.add_argument(
         "--api-base-port",
@@ -272,7 +275,15 @@ def _run(args: argparse.Namespace) -> int:
             def should_stop() -> bool:
                 return stop.is_set() or (limit is not None and fleet.t >= limit)
 
-            fleet.run_realtime(clock, should_stop)
+            control = None
+            if args.control_port is not None:  # real time: faults and time on request
+                control = _control_thread(fleet, bind_control(config.bind_address, port), stop)
+            try:
+                fleet.run_realtime(clock, should_stop)
+            finally:
+                if control is not None:
+                    stop.set()
+                    control.join(2.0)
     except (OSError, FleetError) as exc:
         _close(fleet)
         return _error(str(exc))
@@ -303,6 +314,46 @@ def _close(fleet: Fleet) -> None:
         fleet.close()
     except OSError as exc:
         print(f"error: cannot write the frame records: {exc}", file=sys.stderr, flush=True)
+
+
+def _control_thread(fleet: Fleet, sock: socket.socket, stop: threading.Event) -> threading.Thread:
+    """Real time: answer "time", "fault ..." and "quit" on the control port beside the loop."""
+    print(
+        f"uasnet sitl: control on udp {sock.getsockname()[0]}:{sock.getsockname()[1]} "
+        "('time', 'fault K blackout S | loss P | clear', 'quit')",
+        flush=True,
+    )
+    sock.settimeout(0.2)
+
+    def serve() -> None:
+        try:
+            while not stop.is_set():
+                try:
+                    data, addr = sock.recvfrom(256)
+                except (TimeoutError, BlockingIOError):
+                    continue
+                except OSError:
+                    continue
+                parts = data.decode(errors="replace").split()
+                if parts[:1] == ["time"]:
+                    reply = f"ok {fleet.t:.6f}"
+                elif parts[:1] == ["quit"]:
+                    stop.set()
+                    reply = "bye"
+                elif parts[:1] == ["fault"]:
+                    reply = fault_command(fleet, parts[1:])
+                else:
+                    reply = "error real time: 'time', 'fault ...' or 'quit'"
+                try:
+                    sock.sendto(reply.encode(), addr)
+                except OSError:
+                    pass
+        finally:
+            sock.close()
+
+    th = threading.Thread(target=serve, name="sitl-control", daemon=True)
+    th.start()
+    return th
 
 
 def _serve_companions(
@@ -377,6 +428,8 @@ def _control(
     if parts[0] == "quit":
         stop.set()
         return "bye"
+    if parts[0] == "fault":
+        return fault_command(fleet, parts[1:])
     if parts[0] == "step" and len(parts) == 2:
         try:
             seconds = float(parts[1])

@@ -141,6 +141,47 @@ def test_serve_link_loss_drops_datagrams_and_refuses_nonsense(tmp_path: Path) ->
     assert 0.35 < 1 - len(seqs) / sent < 0.65, (len(seqs), sent)
 
 
+def test_serve_control_port_cuts_a_link_in_real_time(tmp_path: Path) -> None:
+    """A harness outside the process blacks out vehicle 0's links over the control port;
+    its client sees the heartbeats stop for the blackout, then come back."""
+    api = free_port_block(1)
+    sc = write_scenario(tmp_path, 1, api_base_port=api, gcs_port=free_udp_port())
+    ctl_port = free_udp_port()
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api}", source_system=255)
+    p = serve(str(sc), "--no-tlog", "--speedup", "5", "--control-port", str(ctl_port))
+    ctl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    ctl.settimeout(3.0)
+
+    def control(cmd: str) -> str:
+        ctl.sendto(cmd.encode(), ("127.0.0.1", ctl_port))
+        return ctl.recvfrom(200)[0].decode()
+
+    try:
+        assert conn.recv_match(type="HEARTBEAT", blocking=True, timeout=20) is not None
+        assert control("fault 7 blackout 1").startswith("error vehicle index 7")
+        assert control("fault 0 loss 2").startswith("error loss must be a probability")
+        assert control("fault 0 wobble").startswith("error usage")
+        assert control("step 1").startswith("error real time")
+        assert control("fault 0 blackout 4 API").startswith("ok ")  # 4 s simulated = 0.8 s
+        t_cut = time.monotonic()
+        arrivals = []
+        while time.monotonic() - t_cut < 2.5:
+            if conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2) is not None:
+                arrivals.append(time.monotonic() - t_cut)
+        assert control("quit") == "bye"
+        out, err = p.communicate(timeout=15)
+    finally:
+        ctl.close()
+        conn.close()
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, err
+    assert "control on udp" in out
+    # 1 Hz simulated = 0.2 s apart at x5; nothing for the 0.8 s of the blackout, then again
+    assert arrivals and arrivals[0] >= 0.6, arrivals
+    assert len(arrivals) >= 4, arrivals
+
+
 def test_serve_port_in_use_is_one_clear_message(tmp_path: Path) -> None:
     base = free_port_block(4)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as blocker:

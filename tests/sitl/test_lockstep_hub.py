@@ -160,6 +160,12 @@ def test_bad_commands_get_clear_errors(rig: HubRig) -> None:
     assert (ask(s, "step 1") or "").startswith("error time is driven by the companions")
     assert (ask(s, "fly me to the moon") or "").startswith("error unknown command")
     assert ask(s, "time") == "ok 0.0"
+    assert ask(s, "fault 1 loss 0.3 API") == "ok 0.0"  # link faults work here too
+    assert rig.fleet.endpoints[1].links[0].faults.loss == 0.3
+    assert rig.fleet.endpoints[0].links[0].faults.loss == 0.0
+    assert ask(s, "fault 1 clear") == "ok 0.0"
+    assert rig.fleet.endpoints[1].links[0].faults.loss == 0.0
+    assert (ask(s, "fault 1 loss 0.3 RADIO") or "").startswith("error link must be API or GCS")
     ask(s, "hello 0")
     assert (ask(s, "wait soon") or "").startswith("error wait needs a simulated time")
 
