@@ -334,16 +334,7 @@ def _control_thread(fleet: Fleet, sock: socket.socket, stop: threading.Event) ->
                     continue
                 except OSError:
                     continue
-                parts = data.decode(errors="replace").split()
-                if parts[:1] == ["time"]:
-                    reply = f"ok {fleet.t:.6f}"
-                elif parts[:1] == ["quit"]:
-                    stop.set()
-                    reply = "bye"
-                elif parts[:1] == ["fault"]:
-                    reply = fault_command(fleet, parts[1:])
-                else:
-                    reply = "error real time: 'time', 'fault ...' or 'quit'"
+                reply = _control(fleet, data.decode(errors="replace"), stop, realtime=True)
                 try:
                     sock.sendto(reply.encode(), addr)
                 except OSError:
@@ -418,8 +409,13 @@ def _serve_lockstep(
 
 
 def _control(
-    fleet: Fleet, line: str, stop: threading.Event, radio_wait_s: float = RADIO_WAIT_S
+    fleet: Fleet,
+    line: str,
+    stop: threading.Event,
+    radio_wait_s: float = RADIO_WAIT_S,
+    realtime: bool = False,
 ) -> str:
+    """One control-port command; real time: no 'step' (time runs by itself)."""
     parts = line.split()
     if not parts:
         return "error empty command"
@@ -430,6 +426,8 @@ def _control(
         return "bye"
     if parts[0] == "fault":
         return fault_command(fleet, parts[1:])
+    if parts[0] == "step" and realtime:
+        return "error real time: 'time', 'fault ...' or 'quit' (no 'step')"
     if parts[0] == "step" and len(parts) == 2:
         try:
             seconds = float(parts[1])
