@@ -65,6 +65,7 @@ def test_recurrent_state_is_carried_and_reset(tmp_path: Path) -> None:
     sc = make_scenario()
     f = write_linear_policy(tmp_path / "r.onnx", sc, seed=5, recurrent=8)
     policy = load_policy(str(f.path), sc)
+    assert policy.recurrent
     world = World(sc)
     world.reset([4])
     obs = world.observe()
@@ -72,12 +73,15 @@ def test_recurrent_state_is_carried_and_reset(tmp_path: Path) -> None:
     first = policy.act(obs)
     assert first.velocity_ne_m_s.shape == (1, 3, 2)
     assert np.all(np.isfinite(first.velocity_ne_m_s))
-    outputs = [policy.act(obs).sensor.copy() for _ in range(6)]
+    s1 = policy._state.copy()
+    assert s1.shape == (3, 8) and np.any(s1 != 0.0)  # state_out of the first call
+    policy.act(obs)
+    s2 = policy._state.copy()
+    assert not np.allclose(s1, s2)  # the same observation, another state: carried over
     policy.reset(0)
     again = policy.act(obs)
+    np.testing.assert_allclose(policy._state, s1)  # reset: back to a zero state
     np.testing.assert_array_equal(again.sensor, first.sensor)
-    assert policy.recurrent and policy._state is not None and policy._state.shape == (3, 8)
-    assert len(outputs) == 6
 
 
 @pytest.mark.parametrize(
