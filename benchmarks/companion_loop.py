@@ -41,6 +41,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mission_common import mission_command  # noqa: E402
+
 from tests.helpers import free_udp_block  # noqa: E402
 
 CLI = [sys.executable, "-m", "scenarios.cli"]
@@ -338,28 +341,10 @@ def mission_wall(scenario: str, speedup: float, tmp: Path) -> dict[str, Any]:
     from scenarios.loader import load_scenario
 
     n = load_scenario(scenario).fleet.count
-    taken: set[int] = set()
-    api, gcs, radio = free_udp_block(n, taken), free_udp_block(1, taken), free_udp_block(n, taken)
     out = tmp / "mission"
     t0 = time.monotonic()
     proc = subprocess.run(
-        [
-            *CLI,
-            "mission",
-            "run",
-            scenario,
-            "--speedup",
-            str(speedup),
-            "--out",
-            str(out),
-            "--api-base-port",
-            str(api),
-            "--gcs-port",
-            str(gcs),
-            "--radio-base-port",
-            str(radio),
-            "--quiet",
-        ],
+        mission_command(scenario, out, n, "--speedup", str(speedup)),
         capture_output=True,
         text=True,
         cwd=ROOT,

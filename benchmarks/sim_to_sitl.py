@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from tests.helpers import free_udp_block  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mission_common import mission_command  # noqa: E402
 
 TARGET = 0.10
 METRICS = ("total", "fading", "overflow")
@@ -72,37 +72,10 @@ def run_mission(
     n_uav: int,
     lockstep: bool = False,
 ) -> tuple[dict[str, Any], float]:
-    taken: set[int] = set()
-    api, gcs, radio, control = (
-        free_udp_block(n_uav, taken),
-        free_udp_block(1, taken),
-        free_udp_block(n_uav, taken),
-        free_udp_block(1, taken),
-    )
-    cmd = [
-        sys.executable,
-        "-m",
-        "scenarios.cli",
-        "mission",
-        "run",
-        scenario_path,
-        *(["--lockstep", "--control-port", str(control)] if lockstep else []),
-        "--speedup",
-        str(speedup),
-        "--seed",
-        str(seed),
-        "--policy",
-        policy,
-        "--out",
-        str(out),
-        "--api-base-port",
-        str(api),
-        "--gcs-port",
-        str(gcs),
-        "--radio-base-port",
-        str(radio),
-        "--quiet",
-    ]
+    cmd = mission_command(
+        scenario_path, out, n_uav, *(["--lockstep"] if lockstep else []),
+        "--speedup", str(speedup), "--seed", str(seed), "--policy", policy,
+    )  # fmt: skip
     t0 = time.monotonic()
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=1200)
     wall = time.monotonic() - t0
