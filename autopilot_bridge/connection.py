@@ -24,8 +24,14 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot_bridge.clock import Clock, MonotonicClock
 from autopilot_bridge.errors import ConnectionFailed, LinkLost, VehicleNotFound
-from autopilot_bridge.signing import SignatureVerifier, check_key, timestamp_now
 from autopilot_bridge.urls import LinkAddress, parse_url
+from mavproto.signing import (
+    SignatureVerifier,
+    SigningKeyError,
+    check_key,
+    keep_timestamp_current,
+    sign_outgoing,
+)
 
 Message = mavlink.MAVLink_message
 ONBOARD_COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
@@ -175,11 +181,11 @@ class Connection:
         self._rx = self._fresh_parser()
         self._verifier: SignatureVerifier | None = None
         if signing_key is not None:
-            key = check_key(signing_key)
-            self._tx.signing.secret_key = key
-            self._tx.signing.sign_outgoing = True
-            self._tx.signing.link_id = 0
-            self._tx.signing.timestamp = timestamp_now(wall)
+            try:
+                key = check_key(signing_key)
+            except SigningKeyError as exc:
+                raise ConnectionFailed(f"{self.address}: {exc}") from exc
+            sign_outgoing(self._tx, key, wall)
             self._verifier = SignatureVerifier(key, wall)
         self._handlers: list[Handler] = []
         self._listeners: list[Callable[[Message, float], None]] = []
@@ -242,8 +248,7 @@ class Connection:
             if self._closed:
                 raise ConnectionFailed(f"{self.address}: connection is closed")
             tx = self._tx
-            if tx.signing.sign_outgoing:
-                tx.signing.timestamp = max(tx.signing.timestamp, timestamp_now(self._wall))
+            keep_timestamp_current(tx, self._wall)
             buf = msg.pack(tx)
             tx.seq = (tx.seq + 1) % 256
             try:

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+from scenarios.errors import UserError
 
-class BridgeError(Exception):
-    """Base class of every error the bridge raises on purpose."""
+
+class BridgeError(UserError):
+    """Base class of every error the bridge raises on purpose: the vehicle or the radio did not
+    answer, refused, or a link was lost (exit status 1: the command ran and failed)."""
+
+    exit_code = 1
 
 
 class UrlError(BridgeError, ValueError):

@@ -9,17 +9,11 @@ being flown come from the caller.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
-from numpy.typing import NDArray
 
 from autopilot_bridge.radio import ScanReport, SensorData, Survey
-
-if TYPE_CHECKING:
-    from policies.runtime import Observation
-
-F = NDArray[np.float64]
+from sitl.model.arrays import FloatArray
+from sitl.model.interface import Observation
 
 
 class Knowledge:
@@ -55,14 +49,12 @@ class Knowledge:
     def observation(
         self,
         scan: ScanReport,
-        position_ned_m: F,
-        velocity_ned_m_s: F,
+        position_ned_m: FloatArray,
+        velocity_ned_m_s: FloatArray,
         waypoint_index: int = -1,
-        waypoint_ne_m: F | None = None,
+        waypoint_ne_m: FloatArray | None = None,
     ) -> Observation:
         """The Observation of this frame (leading shape ()), the type the world builds."""
-        from policies.runtime import Observation  # at call time: see autopilot_bridge/radio.py
-
         t = scan.time_s
         with np.errstate(invalid="ignore"):
             age = t - self.report_time_s

@@ -22,7 +22,6 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot_bridge.commands import CommandClient, CommandOutcome, raise_for_outcome
 from autopilot_bridge.connection import Connection, LinkState, Message
 from autopilot_bridge.errors import LinkLost, OffboardError, SetpointError
-from autopilot_bridge.modes import Px4Mode, mode_from_custom_mode
 from autopilot_bridge.setpoints import (
     LocalSetpoint,
     PositionBounds,
@@ -32,6 +31,7 @@ from autopilot_bridge.setpoints import (
     velocity_setpoint,
     velocity_toward,
 )
+from mavproto.px4_modes import Px4Mode, mode_from_heartbeat
 
 MIN_RATE_HZ = 10.0
 DEFAULT_RATE_HZ = 20.0
@@ -189,7 +189,7 @@ class OffboardSession:
             return
         if msg.get_srcComponent() != self.conn.target_component:
             return
-        mode = mode_from_custom_mode(int(msg.custom_mode))
+        mode = mode_from_heartbeat(int(msg.custom_mode))
         if self.state is OffboardState.LINK_LOST:
             # the link is back: report where the vehicle is now
             if mode is Px4Mode.OFFBOARD:
@@ -209,7 +209,7 @@ class OffboardSession:
 
     def vehicle_mode(self) -> Px4Mode | None:
         hb = self.conn.watchdog.heartbeat
-        return None if hb is None else mode_from_custom_mode(int(hb.custom_mode))
+        return None if hb is None else mode_from_heartbeat(int(hb.custom_mode))
 
     def check(self) -> OffboardState:
         """Raise LinkLost or OffboardError if the session is no longer in control."""

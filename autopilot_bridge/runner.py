@@ -26,6 +26,10 @@ from autopilot_bridge.knowledge import Knowledge
 from autopilot_bridge.offboard import OffboardState
 from autopilot_bridge.radio import BeaconArgs, RadioClient, ScanReport, Survey
 from autopilot_bridge.vehicle import Vehicle
+from sitl.model.geodesy import geodetic_to_ned
+from sitl.model.guidance import follow_waypoints, geofence
+from sitl.model.trajectories import waypoints
+from sitl.model.vehicle import VehicleLimits
 
 LOCAL_POSITION_NED = 32  # MAVLink message id
 
@@ -136,7 +140,6 @@ class CompanionRunner:
         log: DecisionLog | None = None,
         options: RunnerOptions | None = None,
     ) -> None:
-        from policies.runtime.mission import VehicleLimits, waypoints
 
         self.sc = scenario
         self.uav = uav
@@ -168,7 +171,6 @@ class CompanionRunner:
         """Position in the area's NED frame and velocity: LOCAL_POSITION_NED placed in the
         area frame through HOME_POSITION (home's geodetic position minus its local one), or
         GLOBAL_POSITION_INT about the area's home before both are known."""
-        from policies.runtime.mission import geodetic_to_ned
 
         st = self.vehicle.state
         home = st.home
@@ -184,7 +186,6 @@ class CompanionRunner:
 
     def motion_command(self, pos: np.ndarray) -> tuple[float, float, float]:
         """The velocity setpoint for the current decision, by the world model's laws."""
-        from policies.runtime.mission import follow_waypoints, geofence
 
         lim = self.limits
         if self.action is None:

@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot_bridge.connection import Message
 from autopilot_bridge.estimator import PositionVelocityFilter, Vec3
-from autopilot_bridge.modes import Px4Mode, mode_from_custom_mode
+from mavproto.px4_modes import Px4Mode, mode_from_heartbeat
 
 EARTH_RADIUS_M = 6_378_137.0
 UNKNOWN_U16 = 65535
@@ -173,7 +173,7 @@ class TelemetryTracker:
         s.system_id = msg.get_srcSystem()
         s.custom_mode = int(msg.custom_mode)
         s.mode = (
-            mode_from_custom_mode(s.custom_mode)
+            mode_from_heartbeat(s.custom_mode)
             if (msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
             else None
         )

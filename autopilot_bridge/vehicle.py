@@ -19,11 +19,11 @@ from autopilot_bridge.commands import CommandClient, CommandOutcome
 from autopilot_bridge.connection import Connection
 from autopilot_bridge.errors import CommandError, CommandTimeout
 from autopilot_bridge.missions import MissionClient, MissionTimeouts
-from autopilot_bridge.modes import Px4Mode
 from autopilot_bridge.offboard import OffboardSession
 from autopilot_bridge.params import read_param
 from autopilot_bridge.setpoints import PositionBounds, VelocityLimits, read_velocity_limits
 from autopilot_bridge.telemetry import TelemetryTracker, VehicleState
+from mavproto.px4_modes import Px4Mode
 
 ARM_FORCE_MAGIC = 21196
 

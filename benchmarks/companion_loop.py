@@ -46,7 +46,7 @@ from mission_common import mission_command  # noqa: E402
 
 from tests.helpers import free_udp_block  # noqa: E402
 
-CLI = [sys.executable, "-m", "scenarios.cli"]
+CLI = [sys.executable, "-m", "uasnet"]
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
 
 
@@ -69,7 +69,7 @@ def worker(args: argparse.Namespace) -> int:
     from autopilot_bridge.radio import RadioClient
     from autopilot_bridge.runner import CompanionRunner, DecisionLog, speedup_clock
     from autopilot_bridge.vehicle import Vehicle
-    from policies.runtime import load_policy
+    from policies.runtime.loader import load_policy
     from scenarios.loader import load_scenario
 
     sc = load_scenario(args.scenario)

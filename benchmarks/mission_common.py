@@ -19,7 +19,7 @@ def mission_command(scenario_path: str, out: Path, n_uav: int, *extra: str) -> l
     api, gcs = free_udp_block(n_uav, taken), free_udp_block(1, taken)
     radio, control = free_udp_block(n_uav, taken), free_udp_block(1, taken)
     return [
-        sys.executable, "-m", "scenarios.cli", "mission", "run", scenario_path,
+        sys.executable, "-m", "uasnet", "mission", "run", scenario_path,
         "--out", str(out), "--api-base-port", str(api), "--gcs-port", str(gcs),
         "--radio-base-port", str(radio), "--control-port", str(control), "--quiet", *extra,
     ]  # fmt: skip

@@ -1,6 +1,6 @@
 """COMMAND_LONG -> COMMAND_ACK round trip with pymavlink on loopback.
 
-The fleet runs in its own process (`python -m sitl.serve`, one vehicle, real
+The fleet runs in its own process (`uasnet sitl serve`, one vehicle, real
 time), the client here; each sample sends a COMMAND_LONG (an idempotent
 SET_MESSAGE_INTERVAL) and waits for its COMMAND_ACK on the same UDP socket.
 
@@ -47,7 +47,7 @@ def main() -> None:
         sock.bind(("127.0.0.1", base))
         sock.settimeout(5.0)
         proc = subprocess.Popen(
-            [sys.executable, "-m", "sitl.serve", str(sc), "--no-tlog"],
+            [sys.executable, "-m", "uasnet", "sitl", "serve", str(sc), "--no-tlog"],
             cwd=ROOT,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,

@@ -14,9 +14,9 @@ import time
 
 from sitl_common import emit, environment, free_base, scenario, sinks
 
+from mavproto.px4_modes import Px4Mode
 from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig
-from sitl.mavlink.modes import FlightMode
 
 
 def make(physics_hz: float) -> tuple[Fleet, list]:
@@ -31,7 +31,7 @@ def make(physics_hz: float) -> tuple[Fleet, list]:
     ap.arm(force=True)
     ap.takeoff(ap.area_home.alt_m + 10.0, float("nan"), float("nan"))
     fleet.run_for(10.0)
-    assert ap.mode is FlightMode.AUTO_LOITER and ap.in_air
+    assert ap.mode is Px4Mode.AUTO_LOITER and ap.in_air
     return fleet, held
 
 

@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from scenarios import load_scenario, scenario_from_dict  # noqa: E402
-from sitl.interface import Action  # noqa: E402
-from sitl.world import World  # noqa: E402
+from sitl.model.interface import Action  # noqa: E402
+from sitl.model.world import World  # noqa: E402
 from tests.reference_world import ReferenceWorld  # noqa: E402
 
 CONFIGS = [(1, 10, 100), (64, 20, 100), (16, 30, 400)]

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from scenarios.schema import Scenario
-from sitl.world import World
+from sitl.model.world import World
 
 MAX_BATCH = 64
 
@@ -65,7 +65,7 @@ def run_episodes(
 ) -> EpisodeLog:
     """Play `episodes` episodes of `scenario` with the named policy (None: the scenario's
     own policy.default / policy.per_uav)."""
-    from policies.runtime.base import scenario_policy
+    from policies.runtime.loader import scenario_policy
 
     policy = scenario_policy(scenario, policy_name)
     seeds = episode_seeds(seed, episodes)

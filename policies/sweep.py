@@ -15,8 +15,8 @@ from tqdm import tqdm
 
 from policies.evaluate import episode_seeds
 from scenarios.schema import Problem, Scenario
-from sitl.interface import NO_SENSOR, Action
-from sitl.world import World
+from sitl.model.interface import NO_SENSOR, Action
+from sitl.model.world import World
 
 
 def sweep_speed_modulation(

@@ -8,12 +8,13 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
+from scenarios.errors import UserError
 from scenarios.schema import Scenario
 
 SHIPPED_DIR = Path(__file__).resolve().parent
 
 
-class ScenarioError(Exception):
+class ScenarioError(UserError):
     """A scenario file cannot be used; the message names file, field and expectation."""
 
 

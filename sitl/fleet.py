@@ -1,6 +1,6 @@
 """The SITL fleet: every UAV of a scenario as a MAVLink endpoint, stepped together in one process.
 
-The vehicle kinematics are the world model's (sitl.vehicle.integrate), vectorised
+The vehicle kinematics are the world model's (sitl.model.vehicle.integrate), vectorised
 over the fleet and stepped at the scenario's physics_hz. Time is the fleet's own
 simulated clock: `tick()` advances it by one physics step (lockstep: tests and
 `serve --lockstep` call it), `run_realtime()` paces ticks against a ScaledClock
@@ -22,26 +22,27 @@ from pathlib import Path
 
 import numpy as np
 
+from mavproto.px4_modes import Px4Mode
+from mavproto.signing import SigningKeyError, check_key
+from scenarios.errors import UserError
 from scenarios.schema import Scenario
 from sitl.clock import Clock
 from sitl.fleet_radio import FleetRadio, FleetRadioConfig
 from sitl.mavlink.autopilot import Autopilot
 from sitl.mavlink.endpoint import COMPID, VehicleEndpoint
 from sitl.mavlink.link import Link, LinkError
-from sitl.mavlink.modes import FlightMode
 from sitl.mavlink.params import ParamStore, param_specs
-from sitl.mavlink.signing import parse_key
 from sitl.mavlink.tlog import TlogWriter
-from sitl.radio.endpoint import RadioError
-from sitl.trajectories import waypoints
-from sitl.vehicle import (
+from sitl.model.trajectories import waypoints
+from sitl.model.vehicle import (
     VehicleLimits,
     integrate,
     integrate_one,
     position_command,
     propulsion_power_w,
 )
-from sitl.world import initial_positions
+from sitl.model.world import initial_positions
+from sitl.radio.endpoint import RadioError
 
 PX4_API_LOCAL_OFFSET = 40  # PX4 SITL: the vehicle listens on 14580+k and sends to 14540+k
 PX4_GCS_LOCAL_OFFSET = 4020  # ... and listens on 18570+k for its GCS link to 14550
@@ -59,7 +60,7 @@ dominates a (1, 3) array); beyond it, vectorised."""
 MAX_BURST = 5  # physics steps run back to back when behind, between two input polls
 
 
-class FleetError(Exception):
+class FleetError(UserError):
     """A configuration or environment problem a user can fix (bad key, port in use, ...)."""
 
 
@@ -89,8 +90,8 @@ class FleetConfig:
         key = None
         if net.signing_key_hex:
             try:
-                key = parse_key(net.signing_key_hex)
-            except ValueError as exc:
+                key = check_key(net.signing_key_hex)
+            except SigningKeyError as exc:
                 raise FleetError(f"network.signing_key_hex: {exc}") from exc
         base: dict[str, object] = {
             "bind_address": net.bind_address,
@@ -405,7 +406,7 @@ class Fleet:
             ep.status.handler_errors += 1
             if self.config.strict:
                 raise
-            ap.mode = FlightMode.AUTO_LOITER
+            ap.mode = Px4Mode.AUTO_LOITER
             ap.hold = ap.pos
             ap.text(f"Internal error ({type(exc).__name__}): holding", 2)
             ap.control = ap.safe_hold_control()

@@ -31,18 +31,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
 from scenarios.files import atomic_write
-from sitl.interface import Action
+from sitl.model.arrays import FloatArray
+from sitl.model.interface import Action
+from sitl.model.world import FrameResult
 from sitl.radio.endpoint import DEFAULT_BASE_PORT, RadioConfig, RadioEndpoint
 from sitl.radio.frames import DEFAULT_WINDOW_FRACTION, FrameRecord, RadioStats
-from sitl.world import FrameResult
 
 if TYPE_CHECKING:
     from sitl.fleet import Fleet
 
-F = NDArray[np.float64]
 EpisodeStart = Literal["airborne", "offboard", "now", "manual"]
 EPISODE_STARTS: tuple[EpisodeStart, ...] = ("airborne", "offboard", "now", "manual")
 OFFBOARD_SETTLE_S = 2.0
@@ -122,7 +121,7 @@ class FleetRadio:
         self.closed = False
 
     # ------------------------------------------------------------- public
-    def provider(self) -> tuple[F, F]:
+    def provider(self) -> tuple[FloatArray, FloatArray]:
         """The fleet's ground truth (area-frame NED), copied."""
         return self.fleet.pos.copy(), self.fleet.vel.copy()
 
@@ -174,12 +173,10 @@ class FleetRadio:
     def under_control(self) -> bool:
         """Airborne, and every vehicle in OFFBOARD for at least OFFBOARD_SETTLE_S (vehicles
         whose companion is gone do not count)."""
-        from sitl.mavlink.modes import FlightMode
+        from mavproto.px4_modes import Px4Mode
 
         aps = self.fleet.autopilots
-        if not (
-            self.airborne() and all(aps[k].mode is FlightMode.OFFBOARD for k in self._present())
-        ):
+        if not (self.airborne() and all(aps[k].mode is Px4Mode.OFFBOARD for k in self._present())):
             self._offboard_since = None
             return False
         if self._offboard_since is None:

@@ -46,6 +46,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+from mavproto.udp import bind_udp
 from sitl.control import fault_command
 
 if TYPE_CHECKING:
@@ -61,16 +62,7 @@ SELECT_PERIOD_S = 0.05
 
 def bind_control(bind: str, port: int) -> socket.socket:
     """The control port's socket (non-blocking); OSError with a clear message if taken."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        sock.bind((bind, port))
-    except OSError as exc:
-        sock.close()
-        raise OSError(
-            f"cannot bind the lockstep control port {bind}:{port}: {exc.strerror or exc}"
-        ) from exc
-    sock.setblocking(False)
-    return sock
+    return bind_udp((bind, port), "the lockstep control port")
 
 
 @dataclass

@@ -25,131 +25,18 @@ import threading
 from pathlib import Path
 from types import FrameType
 
-from scenarios import ScenarioError, load_scenario
+from scenarios import load_scenario
+from scenarios.errors import UserError
 from sitl.clock import ScaledClock
 from sitl.control import fault_command
 from sitl.fleet import Fleet, FleetConfig, FleetError
 from sitl.fleet_radio import FleetRadioConfig
-from sitl.lockstep import DEFAULT_SILENCE_S, LockstepHub, bind_control
-from sitl.radio.endpoint import DEFAULT_BASE_PORT
+from sitl.lockstep import LockstepHub, bind_control
 
 MAX_LOCKSTEP_STEP_S = 3600.0
 RADIO_WAIT_S = 5.0
 """Lockstep with --radio: wall seconds a `step` waits at a frame for the beacons before it
 answers `held T` (--radio-wait-s)."""
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", help="scenario YAML file (or the name of a shipped one)")
-    parser.add_argument(
-        "--speedup",
-        type=float,
-        default=None,
-        help="simulated seconds per wall second (default: the scenario's "
-        "run.speedup); every timeout scales with it",
-    )
-    parser.add_argument(
-        "--lockstep",
-        action="store_true",
-        help="time advances only when told to, on the control port",
-    )
-    parser.add_argument(
-        "--companions",
-        type=int,
-        default=None,
-        help="with --lockstep: time moves by itself whenever these N companion computers "
-        "all wait (they join on the control port; `uasnet companion --lockstep`)",
-    )
-    parser.add_argument(
-        "--companion-timeout-s",
-        type=float,
-        default=DEFAULT_SILENCE_S,
-        help="with --companions: a companion awake and silent this many wall seconds is "
-        f"dropped (default {DEFAULT_SILENCE_S:g})",
-    )
-    parser.add_argument(
-        "--control-port",
-        type=int,
-        default=None,
-        help="UDP port of the control commands (lockstep: default api_base_port - 1; real "
-        "time: only if given, for 'time', 'fault ...' and 'quit')",
-    )
-    parser.add_argument(
-        "--api-base-port",
-        type=int,
-        default=None,
-        help="vehicle k sends its API link here + k (default: scenario, 14540)",
-    )
-    parser.add_argument(
-        "--gcs-port",
-        type=int,
-        default=None,
-        help="every vehicle sends its GCS link here (default: scenario, 14550)",
-    )
-    parser.add_argument(
-        "--bind", default=None, help="address the vehicles bind to (default: scenario, 127.0.0.1)"
-    )
-    parser.add_argument(
-        "--tlog-dir",
-        default=None,
-        help="folder for one .tlog per vehicle (default: <run.output_dir>/tlogs)",
-    )
-    parser.add_argument("--no-tlog", action="store_true", help="write no telemetry logs")
-    parser.add_argument(
-        "--duration",
-        type=float,
-        default=None,
-        help="stop after this many simulated seconds (default: run until stopped)",
-    )
-    parser.add_argument(
-        "--link-loss",
-        type=float,
-        default=0.0,
-        help="drop this share of the datagrams on every vehicle link, each way, at random "
-        "(seeded by run.seed; for testing clients); default 0",
-    )
-    parser.add_argument(
-        "--radio",
-        action="store_true",
-        help="also serve each UAV's sensor radio (component 158) on radio_base_port + k",
-    )
-    parser.add_argument(
-        "--radio-base-port",
-        type=int,
-        default=DEFAULT_BASE_PORT,
-        help=f"radio k listens on 127.0.0.1:this + k (default {DEFAULT_BASE_PORT}; 0: any)",
-    )
-    parser.add_argument(
-        "--radio-start",
-        choices=("airborne", "offboard", "now"),
-        default="airborne",
-        help="start the radio episode once every vehicle is airborne at fleet.altitude_m "
-        "(default), once every one is also under OFFBOARD control (missions), or at once",
-    )
-    parser.add_argument(
-        "--radio-seed",
-        type=int,
-        default=None,
-        help="the radio episode's seed (default: the scenario's run.seed)",
-    )
-    parser.add_argument(
-        "--radio-wait-s",
-        type=float,
-        default=RADIO_WAIT_S,
-        help="lockstep: wall seconds a 'step' waits at a radio frame for every UAV's beacon "
-        f"before it answers 'held T' (default {RADIO_WAIT_S:g})",
-    )
-    parser.add_argument(
-        "--records",
-        default=None,
-        help="write the radio's frame records here (JSON lines) when the episode ends and "
-        "at exit (needs --radio)",
-    )
-
-
-def _error(msg: str) -> int:
-    print(f"error: {msg}", file=sys.stderr, flush=True)
-    return 2
 
 
 def _config(args: argparse.Namespace, scenario) -> FleetConfig:
@@ -168,48 +55,37 @@ def _config(args: argparse.Namespace, scenario) -> FleetConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Serve the fleet until stopped; 0 on a clean stop, 2 on a user error, 130 if interrupted
-    while starting."""
-    try:
-        return _run(args)
-    except KeyboardInterrupt:
-        print("uasnet sitl: interrupted", file=sys.stderr, flush=True)
-        return 130
-
-
-def _run(args: argparse.Namespace) -> int:
-    try:
-        scenario = load_scenario(args.scenario)
-    except ScenarioError as exc:
-        return _error(str(exc))
+    """Serve the fleet until stopped; 0 on a clean stop. A user error raises UserError (or
+    OSError), reported by uasnet.cli."""
+    scenario = load_scenario(args.scenario)
     speedup = args.speedup if args.speedup is not None else scenario.run.speedup
     if not speedup > 0:
-        return _error(f"--speedup must be > 0, got {speedup}")
+        raise UserError(f"--speedup must be > 0, got {speedup}")
     for name in ("api_base_port", "gcs_port", "control_port"):
         port = getattr(args, name)
         if port is not None and not 1 <= port <= 65535:
-            return _error(f"--{name.replace('_', '-')} must be a UDP port (1-65535), got {port}")
+            raise UserError(f"--{name.replace('_', '-')} must be a UDP port (1-65535), got {port}")
     if not args.radio_wait_s >= 0:
-        return _error(f"--radio-wait-s must be >= 0, got {args.radio_wait_s}")
+        raise UserError(f"--radio-wait-s must be >= 0, got {args.radio_wait_s}")
     if args.records is not None and not args.radio:
-        return _error("--records needs --radio")
+        raise UserError("--records needs --radio")
     if args.companions is not None:
         if not args.lockstep:
-            return _error("--companions needs --lockstep")
+            raise UserError("--companions needs --lockstep")
         if not 1 <= args.companions <= scenario.fleet.count:
-            return _error(
+            raise UserError(
                 f"--companions must be in 1..{scenario.fleet.count} (the scenario's fleet), "
                 f"got {args.companions}"
             )
     if not 0.0 <= args.link_loss < 1.0:
-        return _error(f"--link-loss must be a probability in [0, 1), got {args.link_loss}")
+        raise UserError(f"--link-loss must be a probability in [0, 1), got {args.link_loss}")
     if not args.companion_timeout_s > 0:
-        return _error(f"--companion-timeout-s must be > 0, got {args.companion_timeout_s}")
+        raise UserError(f"--companion-timeout-s must be > 0, got {args.companion_timeout_s}")
     radio = None
     if args.radio:
         last = args.radio_base_port + scenario.fleet.count - 1
         if args.radio_base_port != 0 and not (1 <= args.radio_base_port and last <= 65535):
-            return _error(
+            raise UserError(
                 f"--radio-base-port must leave room for {scenario.fleet.count} UDP ports "
                 f"(1-65535) or be 0, got {args.radio_base_port}"
             )
@@ -224,7 +100,7 @@ def _run(args: argparse.Namespace) -> int:
         config = _config(args, scenario)
         fleet = Fleet(scenario, config, radio=radio)
     except (FleetError, OSError, ValueError) as exc:
-        return _error(str(exc))
+        raise UserError(str(exc)) from exc
     if args.link_loss > 0:
         for k in range(fleet.n):
             fleet.set_link_fault(
@@ -286,7 +162,7 @@ def _run(args: argparse.Namespace) -> int:
                     control.join(2.0)
     except (OSError, FleetError) as exc:
         _close(fleet)
-        return _error(str(exc))
+        raise UserError(str(exc)) from exc
     except BaseException:
         _close(fleet)
         raise
@@ -296,7 +172,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         fleet.close()  # writes the radio's records, if asked for
     except OSError as exc:
-        return _error(f"cannot write the frame records: {exc}")
+        raise UserError(f"cannot write the frame records: {exc}") from exc
     radio_note = ""
     if fleet.radio is not None:
         radio_note = f"; radio: {len(fleet.radio.records)} frame(s) resolved"
@@ -313,7 +189,7 @@ def _close(fleet: Fleet) -> None:
     try:
         fleet.close()
     except OSError as exc:
-        print(f"error: cannot write the frame records: {exc}", file=sys.stderr, flush=True)
+        print(f"uasnet: cannot write the frame records: {exc}", file=sys.stderr, flush=True)
 
 
 def _control_thread(fleet: Fleet, sock: socket.socket, stop: threading.Event) -> threading.Thread:
@@ -441,13 +317,3 @@ def _control(
         early = advanced < (steps - 0.5) * fleet.dt
         return f"{'held' if early else 'ok'} {fleet.t:.6f}"
     return f"error unknown command {parts[0]!r}"
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="uasnet sitl serve", description=__doc__)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

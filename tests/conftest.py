@@ -13,4 +13,4 @@ SHIPPED = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 @pytest.fixture(scope="session")
 def uasnet_cmd() -> list[str]:
     """The installed CLI, run through this interpreter (no PATH assumptions)."""
-    return [sys.executable, "-m", "scenarios.cli"]
+    return [sys.executable, "-m", "uasnet"]

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from scenarios import Scenario, scenario_from_dict
-from sitl.interface import NO_SENSOR, Action, Observation
+from sitl.model.interface import NO_SENSOR, Action, Observation
 
 
 def make_scenario(**overrides: Any) -> Scenario:

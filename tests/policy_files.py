@@ -15,7 +15,7 @@ from onnx import TensorProto, helper, numpy_helper
 
 from policies.runtime.features import FEATURES_VERSION, encode, feature_size
 from scenarios.schema import Problem, Scenario
-from sitl.interface import Observation
+from sitl.model.interface import Observation
 
 ONNX_IR_VERSION = 9  # what every onnxruntime >= 1.15 reads
 OPSET = 17

@@ -2,13 +2,13 @@
 
 One world, one Python object per sensor and per UAV, loops everywhere, `math`
 scalars only. numpy is used for nothing but drawing the random numbers, in
-exactly the layout sitl/world.py uses, so the two can be held together frame by
+exactly the layout sitl/model/world.py uses, so the two can be held together frame by
 frame. Every equation is re-derived from MODEL.md; no equation comes from
-sitl.world, sitl.channel or sitl.vehicle (only the scenario geometry --
+sitl.model.world, sitl.model.channel or sitl.model.vehicle (only the scenario geometry --
 sensor layout, waypoint loops, start positions -- is taken from sitl, since
 those are tested on their own in test_invariants.py).
 
-Two vehicle rules MODEL.md leaves open follow the docstrings of sitl/world.py: a waypoint
+Two vehicle rules MODEL.md leaves open follow the docstrings of sitl/model/world.py: a waypoint
 also counts as reached once the UAV is past it along its leg, and the AoI problem's
 geofence caps the speed toward each edge at distance d to min(sqrt(a_max d), Kp d).
 
@@ -30,10 +30,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scenarios.schema import Fading, InitialFill, Problem, Scenario, StartLayout
-from sitl.field import sensor_positions
-from sitl.interface import NO_SENSOR
-from sitl.trajectories import waypoints as trajectory_waypoints
-from sitl.world import initial_positions
+from sitl.model.field import sensor_positions
+from sitl.model.interface import NO_SENSOR
+from sitl.model.trajectories import waypoints as trajectory_waypoints
+from sitl.model.world import initial_positions
 
 C_LIGHT = 299_792_458.0
 INF = math.inf
@@ -263,7 +263,8 @@ class ReferenceWorld:
 
     # ------------------------------------------------------------ observation
     def observe(self, i: int) -> dict[str, object]:
-        """UAV i's observation as plain Python values (names as in sitl.interface.Observation)."""
+        """UAV i's observation as plain Python values (names as in
+        sitl.model.interface.Observation)."""
         u = self.uavs[i]
         t = self.t
         others = max(self.I - 1, 1)

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from scenarios import Scenario
-from sitl.interface import Action, Observation
-from sitl.world import FrameResult, World
+from sitl.model.interface import Action, Observation
+from sitl.model.world import FrameResult, World
 from tests.helpers import make_scenario, packet_loss_scenario, random_action
 
 STATE = (

@@ -16,8 +16,8 @@ import pytest
 
 from scenarios import Scenario, scenario_from_dict
 from scenarios.schema import Channel, Home, Propulsion
-from sitl import geodesy
-from sitl.channel import (
+from sitl.model import geodesy
+from sitl.model.channel import (
     ChannelModel,
     aged_gain,
     ageing_correlation,
@@ -28,15 +28,15 @@ from sitl.channel import (
     required_power_w,
     snr_threshold,
 )
-from sitl.interface import NO_SENSOR, Action
-from sitl.vehicle import (
+from sitl.model.interface import NO_SENSOR, Action
+from sitl.model.vehicle import (
     VehicleLimits,
     clip_velocity,
     integrate,
     position_command,
     propulsion_power_w,
 )
-from sitl.world import COLLIDED, FADED, IDLE, NO_ENERGY, OUT_OF_RANGE, SUCCESS, World
+from sitl.model.world import COLLIDED, FADED, IDLE, NO_ENERGY, OUT_OF_RANGE, SUCCESS, World
 
 CH = ChannelModel(Channel())
 N0_W = 3.9905246299377665e-13  # 10^((-174 + 73.0103 + 7 - 30)/10) W, see test_noise_power

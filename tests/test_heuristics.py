@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from policies.evaluate import run_episodes, summarise
-from policies.runtime import NO_SENSOR, PolicyError, load_policy, policy_names
+from policies.runtime.loader import load_policy, policy_names
+from policies.runtime.protocol import PolicyError
 from scenarios import Problem, load_scenario
-from sitl.world import World
+from sitl.model.interface import NO_SENSOR
+from sitl.model.world import World
 from tests.conftest import SCENARIO_DIR, SHIPPED
 
 CASES = [
@@ -112,7 +114,7 @@ def test_per_uav_policies_from_the_scenario() -> None:
     from scenarios import scenario_from_dict
 
     sc = scenario_from_dict(data)
-    from policies.runtime.base import scenario_policy
+    from policies.runtime.loader import scenario_policy
 
     pol = scenario_policy(sc)
     world = World(sc)

@@ -6,9 +6,10 @@ from dataclasses import fields
 
 import numpy as np
 
-from policies.runtime import Action, load_policy
+from policies.runtime.loader import load_policy
 from scenarios import load_scenario
-from sitl.world import World
+from sitl.model.interface import Action
+from sitl.model.world import World
 from tests.conftest import SCENARIO_DIR
 
 

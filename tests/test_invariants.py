@@ -19,10 +19,10 @@ import pytest
 
 from scenarios import Problem, Scenario, ScenarioError, load_scenario, scenario_from_dict
 from scenarios.loader import SHIPPED_DIR
-from sitl.field import sensor_positions
-from sitl.interface import NO_SENSOR, Action
-from sitl.trajectories import waypoints
-from sitl.world import COLLIDED, FADED, IDLE, NO_ENERGY, OUT_OF_RANGE, SUCCESS, World
+from sitl.model.field import sensor_positions
+from sitl.model.interface import NO_SENSOR, Action
+from sitl.model.trajectories import waypoints
+from sitl.model.world import COLLIDED, FADED, IDLE, NO_ENERGY, OUT_OF_RANGE, SUCCESS, World
 from tests.helpers import make_scenario, packet_loss_scenario, random_action
 
 RUNS = {

@@ -11,11 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from policies.runtime import PolicyError, load_policy
 from policies.runtime.features import feature_size
+from policies.runtime.loader import load_policy
+from policies.runtime.protocol import PolicyError
 from scenarios import load_scenario
-from sitl.interface import NO_SENSOR
-from sitl.world import World
+from sitl.model.interface import NO_SENSOR
+from sitl.model.world import World
 from tests.conftest import ROOT
 from tests.helpers import make_scenario, packet_loss_scenario
 from tests.policy_files import write_linear_policy
@@ -167,7 +168,7 @@ def test_the_runtime_loads_policy_files_without_torch(tmp_path: Path, demo) -> N
     f = write_linear_policy(tmp_path / "p.onnx", demo)
     code = (
         "import sys; from scenarios import load_scenario; "
-        "from policies.runtime import load_policy; "
+        "from policies.runtime.loader import load_policy; "
         f"load_policy({str(f.path)!r}, load_scenario({str(ROOT / 'scenarios' / 'demo.yaml')!r})); "
         "assert 'torch' not in sys.modules, 'torch was imported'"
     )

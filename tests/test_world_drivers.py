@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from scenarios import load_scenario
-from sitl.world import World
+from sitl.model.world import World
 from tests.conftest import SCENARIO_DIR
 from tests.helpers import random_action
 

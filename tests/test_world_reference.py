@@ -17,8 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from scenarios import Scenario, load_scenario, scenario_from_dict
-from sitl.interface import Action
-from sitl.world import World
+from sitl.model.interface import Action
+from sitl.model.world import World
 from tests.helpers import random_action
 from tests.reference_world import ReferenceWorld
 

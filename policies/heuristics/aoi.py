@@ -8,14 +8,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import NDArray
 
 from policies.heuristics.batch_rng import BatchRng
 from scenarios.schema import Problem, Scenario
-from sitl.channel import ChannelModel
-from sitl.interface import Action, Observation
-
-F = NDArray[np.float64]
+from sitl.model.arrays import FloatArray
+from sitl.model.channel import ChannelModel
+from sitl.model.interface import Action, Observation
 
 
 class RandomScheduleTrajectory:
@@ -38,8 +36,8 @@ class RandomScheduleTrajectory:
 
     def reset(self, seed: int | Sequence[int]) -> None:
         self.rng = BatchRng(seed)
-        self._goal: F | None = None
-        self._speed: F | None = None
+        self._goal: FloatArray | None = None
+        self._speed: FloatArray | None = None
 
     def act(self, obs: Observation) -> Action:
         shape = obs.batch_shape
@@ -59,7 +57,7 @@ class RandomScheduleTrajectory:
         return Action.aoi(sensor, v, self.modulation)
 
 
-def scheduling_value(ch: ChannelModel, obs: Observation, modulation: int) -> F:
+def scheduling_value(ch: ChannelModel, obs: Observation, modulation: int) -> FloatArray:
     """Expected AoI reduction of scheduling each sensor now: AoI_j x P(success_j)."""
     gain = np.where(obs.in_range, 10.0 ** (obs.channel_gain_db / 10.0), 1e-30)
     mean = 10.0 ** (obs.mean_gain_db / 10.0)

@@ -12,10 +12,9 @@ from numpy.typing import NDArray
 
 from policies.heuristics.batch_rng import BatchRng
 from scenarios.schema import InitialFill, Problem, Scenario
-from sitl.channel import ChannelModel, required_power_w
-from sitl.interface import NO_SENSOR, Action, Observation
-
-F = NDArray[np.float64]
+from sitl.model.arrays import FloatArray
+from sitl.model.channel import ChannelModel, required_power_w
+from sitl.model.interface import NO_SENSOR, Action, Observation
 
 
 def random_in_range(rng: BatchRng, in_range: NDArray[np.bool_]) -> NDArray[np.int64]:
@@ -25,7 +24,9 @@ def random_in_range(rng: BatchRng, in_range: NDArray[np.bool_]) -> NDArray[np.in
     return np.where(in_range.any(axis=-1), pick, NO_SENSOR).astype(np.int64)
 
 
-def highest_feasible_modulation(ch: ChannelModel, gain_lin: F, top: int) -> NDArray[np.int64]:
+def highest_feasible_modulation(
+    ch: ChannelModel, gain_lin: FloatArray, top: int
+) -> NDArray[np.int64]:
     """Highest phi whose required power (from the measured gain) fits under P_max; at least 1."""
     phis = np.arange(1, top + 1)
     c = ch.cfg
@@ -50,7 +51,7 @@ class RandomSA:
     def reset(self, seed: int | Sequence[int]) -> None:
         self.rng = BatchRng(seed)
         self._wp: NDArray[np.int64] | None = None
-        self._speed: F | None = None
+        self._speed: FloatArray | None = None
 
     def act(self, obs: Observation) -> Action:
         shape = obs.batch_shape
@@ -124,7 +125,7 @@ class LargestQueueChannelAware:
     def reset(self, seed: int | Sequence[int]) -> None:
         pass
 
-    def estimates(self, obs: Observation) -> tuple[F, F]:
+    def estimates(self, obs: Observation) -> tuple[FloatArray, FloatArray]:
         """Queue and battery of every sensor now, extrapolated from its last report."""
         s = self.sc.sensors
         known = np.isfinite(obs.report_age_s)
@@ -160,7 +161,7 @@ class LargestQueueChannelAware:
         phi = (best % self.top + 1).astype(np.int64)
         return Action.packet_loss(sensor, phi, self._speed(obs, q))
 
-    def _speed(self, obs: Observation, q: F) -> F:
+    def _speed(self, obs: Observation, q: FloatArray) -> FloatArray:
         """Fastest level that drains the backlog in range within the dwell time there."""
         backlog = np.where(obs.in_range, q, 0.0).sum(axis=-1)
         rho = self.channel.rho(self.levels)

@@ -1,17 +1,9 @@
-"""What a companion computer needs to run a policy: the agent interface and the policy loader.
+"""What a companion computer needs to run a policy, and nothing that needs torch:
 
-No torch here, ever: the companion side imports only this package.
+- `protocol`: the Policy interface and PolicyError;
+- `loader`: policies by name (heuristics) or file (`load_policy`, `scenario_policy`);
+- `features`: the uasnet-obs/1 observation encoding of exported policies;
+- `onnx_policy`: exported policy files (uasnet-policy/1) run by onnxruntime.
+
+The agent interface itself (Observation, Action) is the world model's: sitl.model.interface.
 """
-
-from policies.runtime.base import Policy, PolicyError, load_policy, policy_names
-from sitl.interface import NO_SENSOR, Action, Observation
-
-__all__ = [
-    "NO_SENSOR",
-    "Action",
-    "Observation",
-    "Policy",
-    "PolicyError",
-    "load_policy",
-    "policy_names",
-]

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from scenarios.schema import Scenario
-from sitl.interface import Observation
+from sitl.model.interface import Observation
 
 FEATURES_VERSION = "uasnet-obs/1"
 OWN_FEATURES = 10

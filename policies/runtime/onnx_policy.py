@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from policies.runtime.base import PolicyError
 from policies.runtime.features import FEATURES_VERSION, encode, feature_size
+from policies.runtime.protocol import PolicyError
 from scenarios.schema import Problem, Scenario
-from sitl.interface import NO_SENSOR, Action, Observation
+from sitl.model.interface import NO_SENSOR, Action, Observation
 
 FORMAT = "uasnet-policy/1"
 OUTPUTS = {

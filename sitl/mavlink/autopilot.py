@@ -2,7 +2,7 @@
 
 Pure logic, no I/O. The fleet feeds it the vehicle state every physics tick
 (`update`) and integrates the control target it returns with the shared
-world-model kinematics (sitl.vehicle). Everything it decides runs on
+world-model kinematics (sitl.model.vehicle). Everything it decides runs on
 simulated seconds, so every timeout scales with the speed-up. What the
 vehicle has to tell its clients (STATUSTEXT, MISSION_ITEM_REACHED, a new
 home) goes to `events`, which the endpoint drains.
@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mav
 
+from mavproto.px4_modes import Px4Mode
 from scenarios.schema import Home
-from sitl.geodesy import geodetic_to_ned, ned_to_geodetic
 from sitl.mavlink.mission import MissionItem
-from sitl.mavlink.modes import FlightMode
 from sitl.mavlink.params import ParamStore
 from sitl.mavlink.setpoints import Setpoint
+from sitl.model.geodesy import geodetic_to_ned, ned_to_geodetic
 
 M = mav
 Vec3 = tuple[float, float, float]
@@ -79,7 +79,7 @@ class Autopilot:
         self.yaw = 0.0
         self.yaw_rate = 0.0
         self.armed = False
-        self.mode = FlightMode.AUTO_LOITER
+        self.mode = Px4Mode.AUTO_LOITER
         self.in_air = False
         self.has_flown = False
         self.armed_since = 0.0
@@ -155,13 +155,13 @@ class Autopilot:
     @property
     def landed_state(self) -> int:
         if not self.in_air:
-            if self.armed and self.mode is FlightMode.AUTO_TAKEOFF:
+            if self.armed and self.mode is Px4Mode.AUTO_TAKEOFF:
                 return M.MAV_LANDED_STATE_TAKEOFF
             return M.MAV_LANDED_STATE_ON_GROUND
-        if self.mode is FlightMode.AUTO_TAKEOFF:
+        if self.mode is Px4Mode.AUTO_TAKEOFF:
             return M.MAV_LANDED_STATE_TAKEOFF
-        if self.mode is FlightMode.AUTO_LAND or (
-            self.mode is FlightMode.AUTO_RTL and self.rtl_phase == "land"
+        if self.mode is Px4Mode.AUTO_LAND or (
+            self.mode is Px4Mode.AUTO_RTL and self.rtl_phase == "land"
         ):
             return M.MAV_LANDED_STATE_LANDING
         return M.MAV_LANDED_STATE_IN_AIR
@@ -180,9 +180,9 @@ class Autopilot:
             return "Arming denied: GPS has no fix"
         if self.battery_fraction < self.p("BAT_CRIT_THR"):
             return "Arming denied: battery critically low"
-        if self.mode is FlightMode.OFFBOARD and not self.stream_alive():
+        if self.mode is Px4Mode.OFFBOARD and not self.stream_alive():
             return "Arming denied: no offboard setpoints"
-        if self.mode is FlightMode.AUTO_MISSION and not self.mission.items:
+        if self.mode is Px4Mode.AUTO_MISSION and not self.mission.items:
             return "Arming denied: no valid mission"
         return None
 
@@ -214,7 +214,7 @@ class Autopilot:
         self.has_flown = self.in_air
         self.set_home(self.pos if not self.in_air else self.home)
         self.mission.jumps_done.clear()
-        if self.mode is FlightMode.AUTO_TAKEOFF and not self.in_air:
+        if self.mode is Px4Mode.AUTO_TAKEOFF and not self.in_air:
             self._start_takeoff(self.takeoff_z)
         elif not self.in_air:
             self.hold = self.pos
@@ -236,16 +236,16 @@ class Autopilot:
         self.events.append(Event("home"))
 
     # ---------------------------------------------------------------- modes
-    def set_mode(self, mode: FlightMode, user: bool = True) -> tuple[int, str]:
+    def set_mode(self, mode: Px4Mode, user: bool = True) -> tuple[int, str]:
         """Switch mode as PX4's commander would; returns (MAV_RESULT, reason)."""
         if mode.needs_manual_input:
             return M.MAV_RESULT_DENIED, f"{mode.name} needs manual control input (no RC in SITL)"
-        if mode is FlightMode.OFFBOARD and not self.stream_established():
+        if mode is Px4Mode.OFFBOARD and not self.stream_established():
             return (
                 M.MAV_RESULT_TEMPORARILY_REJECTED,
                 "Switching to Offboard is currently not available: no setpoint stream",
             )
-        if mode is FlightMode.AUTO_MISSION and not self.mission.items:
+        if mode is Px4Mode.AUTO_MISSION and not self.mission.items:
             return M.MAV_RESULT_TEMPORARILY_REJECTED, "Mission mode not available: no mission"
         if user:
             self.failsafe_until = None
@@ -254,32 +254,32 @@ class Autopilot:
         self._enter(mode)
         return M.MAV_RESULT_ACCEPTED, ""
 
-    def _enter(self, mode: FlightMode) -> None:
+    def _enter(self, mode: Px4Mode) -> None:
         prev = self.mode
         self.mode = mode
         self.hold_speed = None
         if mode in (
-            FlightMode.AUTO_LOITER,
-            FlightMode.POSCTL,
-            FlightMode.ALTCTL,
-            FlightMode.AUTO_READY,
+            Px4Mode.AUTO_LOITER,
+            Px4Mode.POSCTL,
+            Px4Mode.ALTCTL,
+            Px4Mode.AUTO_READY,
         ):
             self.hold = self._braking_point()
-        elif mode is FlightMode.AUTO_TAKEOFF:
+        elif mode is Px4Mode.AUTO_TAKEOFF:
             self._start_takeoff(None)
-        elif mode is FlightMode.AUTO_LAND:
+        elif mode is Px4Mode.AUTO_LAND:
             self.land_xy = (self.pos[0], self.pos[1])
-        elif mode is FlightMode.AUTO_RTL:
+        elif mode is Px4Mode.AUTO_RTL:
             self.rtl_phase = "climb"
             self.rtl_delay_until = None
-        elif mode is FlightMode.AUTO_MISSION:
+        elif mode is Px4Mode.AUTO_MISSION:
             run = self.mission
             if run.state == M.MISSION_STATE_COMPLETE:
                 run.current = 0
                 run.jumps_done.clear()
             run.item_started = None
             run.state = M.MISSION_STATE_ACTIVE
-        if prev is FlightMode.AUTO_MISSION and mode is not FlightMode.AUTO_MISSION:
+        if prev is Px4Mode.AUTO_MISSION and mode is not Px4Mode.AUTO_MISSION:
             if self.mission.state == M.MISSION_STATE_ACTIVE:
                 self.mission.state = M.MISSION_STATE_PAUSED
         self.events.append(Event("mode"))
@@ -303,7 +303,7 @@ class Autopilot:
 
     def takeoff(self, alt_amsl: float, lat: float, lon: float) -> tuple[int, str]:
         """NAV_TAKEOFF: finite p7 is an AMSL altitude, NaN means current + MIS_TAKEOFF_ALT."""
-        if self.mode is FlightMode.AUTO_TAKEOFF and self.in_air:
+        if self.mode is Px4Mode.AUTO_TAKEOFF and self.in_air:
             return M.MAV_RESULT_ACCEPTED, ""  # a retransmit while climbing
         if math.isfinite(alt_amsl):
             z = self.area_home.alt_m - alt_amsl
@@ -315,15 +315,15 @@ class Autopilot:
         else:
             z = self.pos[2] - self.p("MIS_TAKEOFF_ALT")
         self.failsafe_until = None
-        if self.mode is not FlightMode.AUTO_TAKEOFF:
-            self._enter(FlightMode.AUTO_TAKEOFF)
+        if self.mode is not Px4Mode.AUTO_TAKEOFF:
+            self._enter(Px4Mode.AUTO_TAKEOFF)
         self._start_takeoff(z)
         return M.MAV_RESULT_ACCEPTED, ""
 
     def land(self, lat: float, lon: float) -> tuple[int, str]:
         self.failsafe_until = None
-        if self.mode is not FlightMode.AUTO_LAND:
-            self._enter(FlightMode.AUTO_LAND)
+        if self.mode is not Px4Mode.AUTO_LAND:
+            self._enter(Px4Mode.AUTO_LAND)
         if math.isfinite(lat) and math.isfinite(lon) and (lat, lon) != (0.0, 0.0):
             n, e, _ = self.ned_of(lat, lon, 0.0)
             self.land_xy = (n, e)
@@ -333,8 +333,8 @@ class Autopilot:
         if not self.armed or not self.in_air:
             return M.MAV_RESULT_TEMPORARILY_REJECTED, "Reposition rejected: not flying"
         self.failsafe_until = None
-        if self.mode is not FlightMode.AUTO_LOITER:
-            self._enter(FlightMode.AUTO_LOITER)
+        if self.mode is not Px4Mode.AUTO_LOITER:
+            self._enter(Px4Mode.AUTO_LOITER)
         self.hold = (target[0], target[1], min(target[2], -IN_AIR_HEIGHT_M))
         self.hold_speed = speed if speed > 0 else None
         return M.MAV_RESULT_ACCEPTED, ""
@@ -361,9 +361,9 @@ class Autopilot:
         run.item_started = None
         run.jumps_done.clear()
         run.state = M.MISSION_STATE_NOT_STARTED if items else M.MISSION_STATE_NO_MISSION
-        if not items and self.mode is FlightMode.AUTO_MISSION:
-            self._enter(FlightMode.AUTO_LOITER)
-        elif items and self.mode is FlightMode.AUTO_MISSION:
+        if not items and self.mode is Px4Mode.AUTO_MISSION:
+            self._enter(Px4Mode.AUTO_LOITER)
+        elif items and self.mode is Px4Mode.AUTO_MISSION:
             run.state = M.MISSION_STATE_ACTIVE
 
     def set_current(self, seq: int) -> bool:
@@ -388,13 +388,13 @@ class Autopilot:
                 self.text(
                     "Mission loops without a navigation item: holding", M.MAV_SEVERITY_WARNING
                 )
-                self._enter(FlightMode.AUTO_LOITER)
+                self._enter(Px4Mode.AUTO_LOITER)
                 return self._hold_control()
             if run.current >= len(run.items):
                 run.current = max(len(run.items) - 1, 0)
                 run.state = M.MISSION_STATE_COMPLETE
                 self.text("Mission finished, loitering", M.MAV_SEVERITY_INFO)
-                self._enter(FlightMode.AUTO_LOITER)
+                self._enter(Px4Mode.AUTO_LOITER)
                 return self._hold_control()
             it = run.items[run.current]
             cmd = it.command
@@ -416,7 +416,7 @@ class Autopilot:
                 continue
             if cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
                 self._item_done()
-                self._enter(FlightMode.AUTO_RTL)
+                self._enter(Px4Mode.AUTO_RTL)
                 return self._rtl_control()
             if cmd not in (
                 M.MAV_CMD_NAV_WAYPOINT,
@@ -635,14 +635,14 @@ class Autopilot:
             return self._idle_control()
         z = self.takeoff_z if self.takeoff_z is not None else self.hold[2]
         if abs(self.pos[2] - z) < 0.1 and self.in_air:
-            self._enter(FlightMode.AUTO_LOITER)
+            self._enter(Px4Mode.AUTO_LOITER)
             self.hold = (self.pos[0], self.pos[1], z)
             return self._hold_control()
         return self._goto_control((self.hold[0], self.hold[1], z), None, up=self.p("MPC_TKO_SPEED"))
 
     # ---------------------------------------------------------- per tick
     def _failsafe(self) -> None:
-        if self.mode is FlightMode.OFFBOARD and not self.stream_alive():
+        if self.mode is Px4Mode.OFFBOARD and not self.stream_alive():
             self.failsafe_reason = "offboard"
             if self.armed and self.in_air:
                 delay = self.p("COM_FAIL_ACT_T")
@@ -653,24 +653,24 @@ class Autopilot:
                 )
             else:
                 self.text("Failsafe: offboard setpoints lost, holding", M.MAV_SEVERITY_WARNING)
-            self._enter(FlightMode.AUTO_LOITER)
+            self._enter(Px4Mode.AUTO_LOITER)
             return
         if self.failsafe_until is None:
             return
         if self.stream_alive() and self.failsafe_reason == "offboard":
             self.failsafe_until = None
             self.text("Offboard setpoints back, resuming offboard", M.MAV_SEVERITY_INFO)
-            self._enter(FlightMode.OFFBOARD)
+            self._enter(Px4Mode.OFFBOARD)
             return
         if self.now >= self.failsafe_until:
             self.failsafe_until = None
             act = int(self.p("COM_OBL_RC_ACT"))
             if act == 3:
                 self.text("Failsafe action: Return", M.MAV_SEVERITY_CRITICAL)
-                self._enter(FlightMode.AUTO_RTL)
+                self._enter(Px4Mode.AUTO_RTL)
             elif act in (4, 6, 7):
                 self.text("Failsafe action: Land", M.MAV_SEVERITY_CRITICAL)
-                self._enter(FlightMode.AUTO_LAND)
+                self._enter(Px4Mode.AUTO_LAND)
             else:
                 self.text("Failsafe action: Hold", M.MAV_SEVERITY_CRITICAL)
 
@@ -739,18 +739,18 @@ class Autopilot:
                 )  # type: ignore[return-value]
             return self._idle_control()
         m = self.mode
-        if m is FlightMode.OFFBOARD:
+        if m is Px4Mode.OFFBOARD:
             return self._offboard_control()
-        if m is FlightMode.AUTO_TAKEOFF:
+        if m is Px4Mode.AUTO_TAKEOFF:
             return self._takeoff_control()
-        if m is FlightMode.AUTO_LAND:
+        if m is Px4Mode.AUTO_LAND:
             if not self.in_air:
                 return self._idle_control()
             xy = self.land_xy or (self.pos[0], self.pos[1])
             return self._land_control(xy)
-        if m is FlightMode.AUTO_RTL:
+        if m is Px4Mode.AUTO_RTL:
             return self._rtl_control()
-        if m is FlightMode.AUTO_MISSION:
+        if m is Px4Mode.AUTO_MISSION:
             return self._mission_control()
         return self._hold_control()
 
@@ -758,12 +758,12 @@ class Autopilot:
         max_rate = math.radians(self.p("MPC_YAWRAUTO_MAX"))
         want: float | None = None
         rate: float | None = None
-        if self.mode is FlightMode.OFFBOARD and self.setpoint is not None:
+        if self.mode is Px4Mode.OFFBOARD and self.setpoint is not None:
             want, rate = self.setpoint.yaw, self.setpoint.yaw_rate
         elif self.in_air and self.mode in (
-            FlightMode.AUTO_MISSION,
-            FlightMode.AUTO_RTL,
-            FlightMode.AUTO_LOITER,
+            Px4Mode.AUTO_MISSION,
+            Px4Mode.AUTO_RTL,
+            Px4Mode.AUTO_LOITER,
         ):
             c = self.control
             dn, de = c[3] - self.pos[0], c[4] - self.pos[1]
@@ -779,7 +779,7 @@ class Autopilot:
         else:
             self.yaw_rate = 0.0
             step = 0.0
-        if self.armed and (self.in_air or self.mode is FlightMode.OFFBOARD):
+        if self.armed and (self.in_air or self.mode is Px4Mode.OFFBOARD):
             self.yaw = wrap_pi(self.yaw + step)
         else:
             self.yaw_rate = 0.0

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mav
 
+from mavproto.px4_modes import Px4Mode, mode_from_request
 from sitl.mavlink.autopilot import Autopilot
-from sitl.mavlink.modes import FlightMode, mode_from_numbers
 
 M = mav
 FORCE_MAGIC = 21196
@@ -152,7 +152,7 @@ class CommandHandler:
             return
         if self.ap.stream_established():
             self.pending = None
-            result, _ = self.ap.set_mode(FlightMode.OFFBOARD)
+            result, _ = self.ap.set_mode(Px4Mode.OFFBOARD)
             p.send_ack(result)
         elif now >= p.deadline or not self.ap.stream_alive():
             self.pending = None
@@ -184,7 +184,7 @@ class CommandHandler:
         return self.ap.land(c.params[4], c.params[5])
 
     def rtl(self, c: Command) -> tuple[int, str]:
-        return self.ap.set_mode(FlightMode.AUTO_RTL)
+        return self.ap.set_mode(Px4Mode.AUTO_RTL)
 
     def mission_start(self, c: Command) -> tuple[int, str]:
         if not self.ap.mission.items:
@@ -193,14 +193,14 @@ class CommandHandler:
         if _finite(first) and first > 0:
             if not self.ap.set_current(int(first)):
                 return M.MAV_RESULT_DENIED, "Mission start denied: first item out of range"
-        return self.ap.set_mode(FlightMode.AUTO_MISSION)
+        return self.ap.set_mode(Px4Mode.AUTO_MISSION)
 
-    def _requested_mode(self, c: Command) -> FlightMode | None:
+    def _requested_mode(self, c: Command) -> Px4Mode | None:
         p2, p3 = c.params[1], c.params[2]
         if not _finite(p2):
             return None
         sub = int(p3) if _finite(p3) else 0
-        return mode_from_numbers(int(p2), sub)
+        return mode_from_request(int(p2), sub)
 
     def set_mode(self, c: Command) -> tuple[int, str]:
         mode = self._requested_mode(c)
@@ -213,8 +213,8 @@ class CommandHandler:
     ) -> tuple[int, str] | None:
         mode = self._requested_mode(c)
         if (
-            mode is FlightMode.OFFBOARD
-            and self.ap.mode is not FlightMode.OFFBOARD
+            mode is Px4Mode.OFFBOARD
+            and self.ap.mode is not Px4Mode.OFFBOARD
             and not self.ap.stream_established()
             and self.ap.stream_recent()
         ):
@@ -294,5 +294,5 @@ class CommandHandler:
         if not _finite(p1):
             return M.MAV_RESULT_DENIED, ""
         if int(p1) == 0:
-            return self.ap.set_mode(FlightMode.AUTO_LOITER)
-        return self.ap.set_mode(FlightMode.AUTO_MISSION)
+            return self.ap.set_mode(Px4Mode.AUTO_LOITER)
+        return self.ap.set_mode(Px4Mode.AUTO_MISSION)

@@ -9,11 +9,11 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from mavproto.px4_modes import mode_from_set_mode
 from sitl.mavlink.autopilot import Autopilot
 from sitl.mavlink.commands import Command, CommandHandler, Services
 from sitl.mavlink.link import Addr, Link
 from sitl.mavlink.mission import MissionProtocol
-from sitl.mavlink.modes import mode_from_custom_mode
 from sitl.mavlink.params import ParamStore, encode_bytewise
 from sitl.mavlink.setpoints import SetpointError, parse_global, parse_local
 from sitl.mavlink.telemetry import API_RATES, GCS_RATES, StreamScheduler, Telemetry, VehicleStatus
@@ -221,7 +221,7 @@ class VehicleEndpoint(Services):
 
     def _on_set_mode(self, msg: mav.MAVLink_message) -> None:
         """Legacy SET_MODE: handled like DO_SET_MODE and, as PX4 does, acked as command 176."""
-        mode = mode_from_custom_mode(int(msg.custom_mode))
+        mode = mode_from_set_mode(int(msg.custom_mode))
         if mode is None:
             result, reason = M.MAV_RESULT_DENIED, "SET_MODE: unknown PX4 mode"
         else:

@@ -15,7 +15,6 @@ tlog still records what the vehicle sent and only what it received.
 from __future__ import annotations
 
 import math
-import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -23,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from sitl.mavlink.signing import SignatureVerifier, timestamp_now
+from mavproto.signing import SignatureVerifier, keep_timestamp_current, sign_outgoing
+from mavproto.udp import bind_udp
 from sitl.mavlink.tlog import TlogWriter
 
 Addr = tuple[str, int]
@@ -72,19 +72,7 @@ class Link:
         tlog_outgoing: bool = True,
     ) -> None:
         self.name = name
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
-        except OSError:
-            pass
-        try:
-            self.sock.bind(bind)
-        except OSError as exc:
-            self.sock.close()
-            raise LinkError(
-                f"cannot bind the {name} link to {bind[0]}:{bind[1]}: {exc.strerror or exc}"
-            ) from exc
-        self.sock.setblocking(False)
+        self.sock = bind_udp(bind, f"the {name} link", LinkError, RCVBUF_BYTES)
         self.local: Addr = self.sock.getsockname()
         self.default_peer = default_peer
         self.peers: dict[Addr, float] = {}
@@ -94,10 +82,7 @@ class Link:
         self._wall = wall
         self.verifier: SignatureVerifier | None = None
         if key is not None:
-            self.tx.signing.secret_key = key
-            self.tx.signing.sign_outgoing = True
-            self.tx.signing.link_id = 0
-            self.tx.signing.timestamp = timestamp_now(wall)
+            sign_outgoing(self.tx, key, wall)
             self.verifier = SignatureVerifier(key, wall)
         self.tlog = tlog
         self.tlog_outgoing = tlog_outgoing
@@ -131,8 +116,7 @@ class Link:
 
     def send(self, msg: mav.MAVLink_message) -> None:
         tx = self.tx
-        if tx.signing.sign_outgoing:
-            tx.signing.timestamp = max(tx.signing.timestamp, timestamp_now(self._wall))
+        keep_timestamp_current(tx, self._wall)
         buf = msg.pack(tx)
         tx.seq = (tx.seq + 1) % 256
         self.stats.sent += 1

@@ -15,7 +15,7 @@ from types import MappingProxyType
 from pymavlink.dialects.v20 import common as mav
 
 from scenarios.schema import Home
-from sitl.geodesy import geodetic_to_ned
+from sitl.model.geodesy import geodetic_to_ned
 
 IGNORE_POS = (1, 2, 4)
 IGNORE_VEL = (8, 16, 32)

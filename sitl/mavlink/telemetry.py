@@ -9,8 +9,8 @@ from types import MappingProxyType
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from mavproto.px4_modes import Px4Mode
 from sitl.mavlink.autopilot import Autopilot
-from sitl.mavlink.modes import FlightMode
 
 M = mav
 G = 9.80665
@@ -260,7 +260,7 @@ class Telemetry:
 
     def mission_current(self) -> mav.MAVLink_message:
         run = self.ap.mission
-        mode = 1 if self.ap.mode is FlightMode.AUTO_MISSION else 2
+        mode = 1 if self.ap.mode is Px4Mode.AUTO_MISSION else 2
         return mav.MAVLink_mission_current_message(
             run.current if run.items else 0, len(run.items), run.state, mode
         )
@@ -273,7 +273,7 @@ class Telemetry:
         for axis in range(3):
             if not c[axis]:
                 mask |= (1, 2, 4)[axis]
-        sp = ap.setpoint if ap.mode is FlightMode.OFFBOARD else None
+        sp = ap.setpoint if ap.mode is Px4Mode.OFFBOARD else None
         yaw, yaw_rate = ap.yaw, 0.0
         if sp is not None and sp.yaw is None:
             mask |= 1024

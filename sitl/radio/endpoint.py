@@ -19,10 +19,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from mavproto.radio_dialect import RADIO_COMPID, SENSOR_NONE, load_dialect
+from mavproto.udp import bind_udp
 from scenarios.schema import Problem, Scenario
 from sitl.clock import Clock
-from sitl.interface import NO_SENSOR
-from sitl.radio.dialect import RADIO_COMPID, SENSOR_NONE, load_dialect
+from sitl.model.interface import NO_SENSOR
 from sitl.radio.frames import (
     DEFAULT_WINDOW_FRACTION,
     Beacon,
@@ -89,15 +90,7 @@ class RadioLink:
 
     def __init__(self, uav: int, bind: Addr, dialect: Any, wall: Callable[[], float]) -> None:
         self.uav = uav
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self.sock.bind(bind)
-        except OSError as exc:
-            self.sock.close()
-            raise RadioError(
-                f"cannot bind radio {uav} to {bind[0]}:{bind[1]}: {exc.strerror or exc}"
-            ) from exc
-        self.sock.setblocking(False)
+        self.sock = bind_udp(bind, f"radio {uav}", RadioError)
         self.address: Addr = self.sock.getsockname()
         self.wire = Wire(dialect, 1 + uav, RADIO_COMPID)
         self.peers: dict[Addr, float] = {}

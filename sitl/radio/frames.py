@@ -19,16 +19,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from mavproto.radio_dialect import MAX_TVR_UAVS, SENSOR_NONE
 from scenarios.schema import Problem, Scenario
-from sitl.interface import NO_SENSOR, Action, Observation
-from sitl.radio.dialect import MAX_TVR_UAVS, SENSOR_NONE
+from sitl.model.arrays import FloatArray
+from sitl.model.interface import NO_SENSOR, Action, Observation
+from sitl.model.world import SUCCESS, FrameResult, World
 from sitl.radio.messages import MessageBuilder
-from sitl.world import SUCCESS, FrameResult, World
 
-F = NDArray[np.float64]
-VehicleProvider = Callable[[], tuple[F, F]]
+VehicleProvider = Callable[[], tuple[FloatArray, FloatArray]]
 """Returns the fleet's actual (position_ned_m (I, 3), velocity_ned_m_s (I, 3))."""
 Message = Any
 

@@ -8,12 +8,11 @@ from types import ModuleType
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from sitl.interface import Observation
-from sitl.radio.dialect import MAX_TVR_UAVS, SENSOR_NONE, array_length
+from mavproto.radio_dialect import MAX_TVR_UAVS, SENSOR_NONE, array_length
+from sitl.model.arrays import FloatArray
+from sitl.model.interface import Observation
 
-F = NDArray[np.float64]
 Message = Any
 
 
@@ -92,7 +91,7 @@ class MessageBuilder:
         return out
 
     def survey(
-        self, sensors_ne: F, n_uav: int, uav_index: int, problem: int, dt_frame_s: float
+        self, sensors_ne: FloatArray, n_uav: int, uav_index: int, problem: int, dt_frame_s: float
     ) -> list[Message]:
         d = self.d
         J = len(sensors_ne)
@@ -124,7 +123,7 @@ class MessageBuilder:
         battery: float,
         queue: float,
         sample_time_s: float,
-        tvr_s: F,
+        tvr_s: FloatArray,
         dt_frame_s: float,
     ) -> Message:
         """SENSOR_DATA with the visit records as frame indices (-1: never)."""

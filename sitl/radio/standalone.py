@@ -22,16 +22,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from pymavlink import mavutil
 
 from scenarios.schema import Scenario
 from sitl.clock import ScaledClock
 from sitl.fleet_radio import OFFBOARD_SETTLE_S, write_records
-from sitl.geodesy import geodetic_to_ned
+from sitl.model.arrays import FloatArray
+from sitl.model.geodesy import geodetic_to_ned
 from sitl.radio.endpoint import RadioConfig, RadioEndpoint
 
-F = NDArray[np.float64]
 PX4_MAIN_MODE_OFFBOARD = 6
 MAX_READS = 512
 MAX_EXTRAPOLATION_S = 1.0
@@ -42,8 +41,8 @@ MAX_EXTRAPOLATION_S = 1.0
 class VehicleView:
     """What the radio knows of one vehicle from its telemetry."""
 
-    position_ned_m: F = field(default_factory=lambda: np.zeros(3))
-    velocity_ned_m_s: F = field(default_factory=lambda: np.zeros(3))
+    position_ned_m: FloatArray = field(default_factory=lambda: np.zeros(3))
+    velocity_ned_m_s: FloatArray = field(default_factory=lambda: np.zeros(3))
     time_s: float | None = None
     """Radio clock time of the last GLOBAL_POSITION_INT (None: none yet)."""
     offboard: bool = False
@@ -124,7 +123,7 @@ class TelemetryPositions:
     def all_seen(self) -> bool:
         return all(v.time_s is not None for v in self.views)
 
-    def provider(self) -> tuple[F, F]:
+    def provider(self) -> tuple[FloatArray, FloatArray]:
         """(I, 3) positions (extrapolated to now) and velocities, area NED."""
         now = self._now()
         pos = np.zeros((self.n, 3))

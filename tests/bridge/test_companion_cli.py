@@ -21,7 +21,7 @@ def free_port() -> int:
 
 def companion(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "scenarios.cli", "companion", *args],
+        [sys.executable, "-m", "uasnet", "companion", *args],
         capture_output=True, text=True, timeout=50, cwd=ROOT,
     )  # fmt: skip
 

@@ -46,7 +46,7 @@ def mission(
     api, radio = free_udp_block(3, taken), free_udp_block(3, taken)
     gcs, control = free_udp_block(1, taken), free_udp_block(1, taken)
     return subprocess.run(
-        [sys.executable, "-m", "scenarios.cli", "mission", "run", str(scen), "--lockstep",
+        [sys.executable, "-m", "uasnet", "mission", "run", str(scen), "--lockstep",
          "--out", str(out), "--api-base-port", str(api), "--gcs-port", str(gcs),
          "--radio-base-port", str(radio), "--control-port", str(control), "--quiet", *extra],
         capture_output=True, text=True, timeout=timeout, cwd=ROOT,
@@ -64,7 +64,7 @@ def start_mission(
     api, radio = free_udp_block(3, taken), free_udp_block(3, taken)
     gcs, control = free_udp_block(1, taken), free_udp_block(1, taken)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "scenarios.cli", "mission", "run", str(scen), "--lockstep",
+        [sys.executable, "-m", "uasnet", "mission", "run", str(scen), "--lockstep",
          "--out", str(out), "--api-base-port", str(api), "--gcs-port", str(gcs),
          "--radio-base-port", str(radio), "--control-port", str(control), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
@@ -147,7 +147,7 @@ def test_lockstep_mission_with_its_control_port_taken_fails_clearly(tmp_path: Pa
         taken = {port}
         api, radio = free_udp_block(3, taken), free_udp_block(3, taken)
         run = subprocess.run(
-            [sys.executable, "-m", "scenarios.cli", "mission", "run", str(scen), "--lockstep",
+            [sys.executable, "-m", "uasnet", "mission", "run", str(scen), "--lockstep",
              "--out", str(tmp_path / "out"), "--api-base-port", str(api),
              "--gcs-port", str(free_udp_block(1, taken)), "--radio-base-port", str(radio),
              "--control-port", str(port), "--quiet"],
@@ -155,7 +155,7 @@ def test_lockstep_mission_with_its_control_port_taken_fails_clearly(tmp_path: Pa
         )  # fmt: skip
     assert run.returncode != 0
     assert "Traceback" not in run.stderr
-    assert f"lockstep control port 127.0.0.1:{port}" in run.stdout + run.stderr
+    assert f"lockstep control port to 127.0.0.1:{port}" in run.stdout + run.stderr
 
 
 def test_lockstep_mission_flies_an_exported_policy_file_as_eval_does(tmp_path: Path) -> None:

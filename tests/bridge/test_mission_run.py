@@ -32,7 +32,7 @@ def test_mission_run_writes_metrics_logs_and_tlogs(tmp_path: Path) -> None:
     out = tmp_path / "out"
     api, radio = free_udp_block(3), free_udp_block(3)
     run = subprocess.run(
-        [sys.executable, "-m", "scenarios.cli", "mission", "run", str(scen), "--speedup", "10",
+        [sys.executable, "-m", "uasnet", "mission", "run", str(scen), "--speedup", "10",
          "--out", str(out), "--api-base-port", str(api), "--gcs-port", str(free_udp_block(1)),
          "--radio-base-port", str(radio), "--quiet"],
         capture_output=True, text=True, timeout=170, cwd=ROOT,
@@ -90,7 +90,7 @@ def _start_mission(tmp_path: Path, duration_s: float) -> tuple[subprocess.Popen,
     out = tmp_path / "out"
     api, radio = free_udp_block(3), free_udp_block(3)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "scenarios.cli", "mission", "run", str(scen), "--speedup", "10",
+        [sys.executable, "-m", "uasnet", "mission", "run", str(scen), "--speedup", "10",
          "--out", str(out), "--api-base-port", str(api), "--gcs-port", str(free_udp_block(1)),
          "--radio-base-port", str(radio), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,

@@ -13,10 +13,10 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot_bridge.connection import HeartbeatWatchdog, LinkState
 from autopilot_bridge.errors import ParameterError
 from autopilot_bridge.estimator import PositionVelocityFilter
-from autopilot_bridge.modes import Px4Mode, mode_from_custom_mode
 from autopilot_bridge.params import ParamRead, decode_param_value
-from autopilot_bridge.signing import SignatureVerifier, SigningKeyError, check_key, timestamp_now
 from autopilot_bridge.telemetry import Home, geodetic_to_local
+from mavproto.px4_modes import Px4Mode, mode_from_heartbeat
+from mavproto.signing import SignatureVerifier, SigningKeyError, check_key, timestamp_now
 
 pytestmark = pytest.mark.timeout(30)
 M = mavlink
@@ -118,8 +118,8 @@ def test_key_checks() -> None:
 def test_px4_custom_modes() -> None:
     assert Px4Mode.OFFBOARD.custom_mode == 6 << 16
     assert Px4Mode.AUTO_LOITER.custom_mode == (4 << 16) | (3 << 24)
-    assert mode_from_custom_mode(Px4Mode.AUTO_RTL.custom_mode) is Px4Mode.AUTO_RTL
-    assert mode_from_custom_mode(99 << 16) is None
+    assert mode_from_heartbeat(Px4Mode.AUTO_RTL.custom_mode) is Px4Mode.AUTO_RTL
+    assert mode_from_heartbeat(99 << 16) is None
 
 
 # ------------------------------------------------------------------ geodesy

@@ -14,7 +14,7 @@ from autopilot_bridge.clock import ScaledClock as BridgeClock
 from autopilot_bridge.radio import RadioClient
 from autopilot_bridge.runner import CompanionRunner, DecisionLog, RunnerError, RunnerOptions
 from autopilot_bridge.vehicle import Vehicle
-from policies.runtime import load_policy
+from policies.runtime.loader import load_policy
 from scenarios import load_scenario, scenario_from_dict
 from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig

@@ -10,9 +10,9 @@ import pytest
 
 from autopilot_bridge.clock import ScaledClock
 from autopilot_bridge.errors import LinkLost, OffboardError, SetpointError
-from autopilot_bridge.modes import Px4Mode
 from autopilot_bridge.offboard import OffboardState, SetpointStream
 from autopilot_bridge.vehicle import Vehicle
+from mavproto.px4_modes import Px4Mode
 
 from .conftest import LockstepSim, RealtimeSim
 

@@ -12,8 +12,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot_bridge.commands import CommandClient, CommandStatus
 from autopilot_bridge.errors import CommandError, CommandTimeout, MissionError, ParameterError
 from autopilot_bridge.missions import MissionItem
-from autopilot_bridge.modes import Px4Mode
 from autopilot_bridge.params import read_param
+from mavproto.px4_modes import Px4Mode
 
 from .conftest import LockstepSim, RealtimeSim
 

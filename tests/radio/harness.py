@@ -12,11 +12,12 @@ import numpy as np
 
 from autopilot_bridge.knowledge import Knowledge
 from autopilot_bridge.radio import RadioClient
-from policies.runtime import Action, Observation, load_policy
+from policies.runtime.loader import load_policy
 from scenarios import Scenario, load_scenario
 from sitl.clock import Clock, LockstepClock
+from sitl.model.interface import Action, Observation
+from sitl.model.world import FrameResult, World
 from sitl.radio.endpoint import RadioConfig, RadioEndpoint
-from sitl.world import FrameResult, World
 from tests.conftest import SCENARIO_DIR
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from autopilot_bridge.knowledge import Knowledge
 from autopilot_bridge.radio import BeaconArgs, Exchange, RadioClient, ScanReport, exchange
-from policies.runtime import load_policy
+from policies.runtime.loader import load_policy
 from sitl.clock import LockstepClock
 from tests.radio.harness import (
     FakeFleet,
@@ -92,7 +92,7 @@ def test_threaded_companions(name: str, policy: str, frames: int) -> None:
 
 def _wp(sc, i: int) -> tuple[int, np.ndarray]:
     # the fake fleet reports no waypoint progress: the world keeps its initial one
-    from sitl.world import World
+    from sitl.model.world import World
 
     w = World(sc)
     if w.waypoints is None:

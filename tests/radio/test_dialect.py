@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl.radio import dialect as dl
+from mavproto import radio_dialect as dl
 from sitl.radio.wire import Wire, peek_msgid
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -48,7 +48,7 @@ def _messages(d) -> list[type]:
 def test_generated_at_first_use(tmp_path: Path) -> None:
     key = dl.dialect_key()
     code = (
-        "import sys; from pathlib import Path; from sitl.radio import dialect as dl; "
+        "import sys; from pathlib import Path; from mavproto import radio_dialect as dl; "
         "d = dl.load_dialect(Path(sys.argv[1])); assert dl.load_dialect(Path(sys.argv[1])) is d; "
         "print(d.__name__, d.WIRE_PROTOCOL_VERSION, d.__file__)"
     )
@@ -74,7 +74,7 @@ def test_key_follows_the_xml(tmp_path: Path) -> None:
 @pytest.mark.timeout(60)
 def test_concurrent_generation_is_safe(tmp_path: Path) -> None:
     code = (
-        "import sys; from pathlib import Path; from sitl.radio import dialect as dl; "
+        "import sys; from pathlib import Path; from mavproto import radio_dialect as dl; "
         "p = Path(sys.argv[1]) / 'gen.py'; dl.generate(p); print(p.stat().st_size)"
     )
     procs = [
@@ -130,7 +130,7 @@ def test_doubles_are_exact() -> None:
 
 def test_bridge_constants_match_the_dialect() -> None:
     import autopilot_bridge.radio as br
-    from policies.runtime import NO_SENSOR
-    from policies.runtime.radio_dialect import SENSOR_NONE
+    from mavproto.radio_dialect import SENSOR_NONE
+    from sitl.model.interface import NO_SENSOR
 
     assert (br.NO_SENSOR, br.SENSOR_NONE) == (NO_SENSOR, SENSOR_NONE)

@@ -10,7 +10,7 @@ import threading
 import numpy as np
 import pytest
 
-from policies.runtime import load_policy
+from policies.runtime.loader import load_policy
 from sitl.radio.endpoint import FunctionClock, RadioConfig, RadioEndpoint
 from tests.radio.harness import Recorded, clients, knowledge_of, reference_run, scenario
 from tests.radio.test_lockstep_equivalence import Run, assert_same

@@ -9,9 +9,10 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from policies.runtime import Action, load_policy
+from policies.runtime.loader import load_policy
 from sitl.clock import LockstepClock, ScaledClock
-from sitl.world import FrameResult
+from sitl.model.interface import Action
+from sitl.model.world import FrameResult
 from tests.radio.harness import (
     FakeFleet,
     Recorded,

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common
 
-from policies.runtime import NO_SENSOR
+from mavproto.radio_dialect import load_dialect
 from sitl.clock import LockstepClock
-from sitl.radio.dialect import load_dialect
+from sitl.model.interface import NO_SENSOR
 from sitl.radio.wire import Wire
 from tests.radio.harness import FakeFleet, clients, scenario, serving
 

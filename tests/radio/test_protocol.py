@@ -12,10 +12,10 @@ from pymavlink.dialects.v20 import common
 
 from autopilot_bridge.connection import is_autopilot_heartbeat
 from autopilot_bridge.radio import RadioClient
-from policies.runtime import NO_SENSOR
+from mavproto.radio_dialect import RADIO_COMPID
 from sitl.clock import LockstepClock, ScaledClock
-from sitl.radio.dialect import RADIO_COMPID
-from sitl.world import COLLIDED, IDLE, OUT_OF_RANGE, SUCCESS
+from sitl.model.interface import NO_SENSOR
+from sitl.model.world import COLLIDED, IDLE, OUT_OF_RANGE, SUCCESS
 from tests.radio.harness import FakeFleet, clients, scenario, serving, wait_until
 
 

@@ -16,7 +16,7 @@ from pymavlink import mavutil
 
 from scenarios import load_scenario
 from sitl.fleet_radio import read_records
-from sitl.geodesy import ned_to_geodetic
+from sitl.model.geodesy import ned_to_geodetic
 from sitl.radio.standalone import TelemetryPositions, pymavlink_url
 from tests.conftest import ROOT
 from tests.helpers import free_udp_block
@@ -32,7 +32,7 @@ fleet: {count: 2, altitude_m: 20, trajectory: {kind: lawnmower, waypoints: 20},
 policy: {default: lqca}
 run: {seed: 1}
 """
-CLI = [sys.executable, "-m", "scenarios.cli"]
+CLI = [sys.executable, "-m", "uasnet"]
 
 
 def _spawn(args: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -140,6 +140,4 @@ def test_bad_vehicle_urls_and_scenarios_are_refused(tmp_path: Path) -> None:
     scen.write_text(SHORT)
     run = subprocess.run([*CLI, "radio", "serve", str(scen), "--vehicles", "serial:nowhere"],
                          capture_output=True, text=True, timeout=60, cwd=ROOT)  # fmt: skip
-    assert run.returncode == 2 and "uasnet radio: error: vehicle link 'serial:nowhere'" in (
-        run.stderr
-    )
+    assert run.returncode == 2 and "uasnet: vehicle link 'serial:nowhere'" in (run.stderr)

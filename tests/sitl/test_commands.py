@@ -174,7 +174,7 @@ def test_command_int_unsupported_frame(sim: Sim) -> None:
 
 
 def test_reposition_command_int_global(sim: Sim) -> None:
-    from sitl.geodesy import ned_to_geodetic
+    from sitl.model.geodesy import ned_to_geodetic
 
     assert (
         sim.command_int(
@@ -215,7 +215,7 @@ def test_change_speed_and_set_home(sim: Sim) -> None:
     assert sim.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 7.5, -1).result == ACCEPTED
     assert sim.ap.mission.speed == 7.5
     assert sim.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, -3, -1).result == DENIED
-    from sitl.geodesy import ned_to_geodetic
+    from sitl.model.geodesy import ned_to_geodetic
 
     lat, lon, alt = ned_to_geodetic(50, 60, 0, sim.scenario.area.home)
     assert sim.command(M.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, lat, lon, alt).result == ACCEPTED

@@ -23,14 +23,14 @@ from conftest import free_port_block, free_udp_port
 
 from autopilot_bridge.knowledge import Knowledge
 from autopilot_bridge.radio import BeaconArgs, RadioClient, ScanReport, exchange
-from policies.runtime import load_policy
+from mavproto.px4_modes import Px4Mode
+from policies.runtime.loader import load_policy
 from scenarios import Scenario, load_scenario
 from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig, FleetError
 from sitl.fleet_radio import FleetRadioConfig, read_records, record_to_dict, write_records
-from sitl.mavlink.modes import FlightMode
+from sitl.model.world import FrameResult
 from sitl.radio.frames import FrameRecord
-from sitl.world import FrameResult
 
 ROOT = Path(__file__).resolve().parents[2]
 ALTITUDE_M = 12.0
@@ -383,8 +383,8 @@ def test_serve_radio_answers_scans_and_sigterm_writes_records(tmp_path: Path) ->
     records = tmp_path / "records.jsonl"
     args = ["--no-tlog", "--speedup", "4", "--radio", "--radio-base-port", str(radio_base)]
     args += ["--radio-start", "now", "--records", str(records)]
-    p = subprocess.Popen(  # the `uasnet` command (scenarios.cli:main)
-        [sys.executable, "-m", "scenarios.cli", "sitl", "serve", str(sc), *args],
+    p = subprocess.Popen(  # the `uasnet` command (uasnet.cli:main)
+        [sys.executable, "-m", "uasnet", "sitl", "serve", str(sc), *args],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -425,13 +425,22 @@ def test_serve_radio_answers_scans_and_sigterm_writes_records(tmp_path: Path) ->
 def test_serve_records_needs_radio(tmp_path: Path) -> None:
     sc = write_scenario(tmp_path, free_port_block(2), free_udp_port())
     r = subprocess.run(
-        [sys.executable, "-m", "sitl.serve", str(sc), "--records", str(tmp_path / "r.jsonl")],
+        [
+            sys.executable,
+            "-m",
+            "uasnet",
+            "sitl",
+            "serve",
+            str(sc),
+            "--records",
+            str(tmp_path / "r.jsonl"),
+        ],
         cwd=ROOT,
         capture_output=True,
         text=True,
         timeout=30,
     )
-    assert r.returncode == 2 and r.stderr.startswith("error: --records needs --radio")
+    assert r.returncode == 2 and r.stderr.startswith("uasnet: --records needs --radio")
 
 
 def test_takeoff_helper_reaches_loiter() -> None:
@@ -441,7 +450,7 @@ def test_takeoff_helper_reaches_loiter() -> None:
     try:
         take_off(fleet)
         fleet.run_for(12.0)
-        assert all(ap.mode is FlightMode.AUTO_LOITER and ap.in_air for ap in fleet.autopilots)
+        assert all(ap.mode is Px4Mode.AUTO_LOITER and ap.in_air for ap in fleet.autopilots)
         assert np.allclose(-fleet.pos[:, 2], ALTITUDE_M, atol=1.0)  # demo has wind
     finally:
         fleet.close()
@@ -457,7 +466,7 @@ def test_serve_lockstep_radio_holds_time_until_every_uav_beacons(tmp_path: Path)
     args += ["--radio-base-port", str(radio_base), "--radio-start", "now", "--radio-wait-s", "0.3"]
     args += ["--records", str(records)]
     p = subprocess.Popen(
-        [sys.executable, "-m", "sitl.serve", str(sc), *args],
+        [sys.executable, "-m", "uasnet", "sitl", "serve", str(sc), *args],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

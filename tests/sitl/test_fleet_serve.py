@@ -85,7 +85,7 @@ def write_scenario(tmp_path: Path, count: int = 2, **network: object) -> Path:
 
 def serve(*args: str) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "sitl.serve", *args],
+        [sys.executable, "-m", "uasnet", "sitl", "serve", *args],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -100,11 +100,11 @@ def test_serve_bad_scenario_is_one_clear_message(tmp_path: Path) -> None:
         p = serve(path)
         _out, err = p.communicate(timeout=30)
         assert p.returncode == 2
-        assert err.startswith("error: ") and "Traceback" not in err
+        assert err.startswith("uasnet: ") and "Traceback" not in err
     assert (
         "fleet.count"
         in subprocess.run(
-            [sys.executable, "-m", "sitl.serve", str(bad)],
+            [sys.executable, "-m", "uasnet", "sitl", "serve", str(bad)],
             cwd=ROOT,
             capture_output=True,
             text=True,

@@ -57,7 +57,7 @@ def test_sys_status_health_and_battery(sim: Sim) -> None:
 
 
 def test_position_matches_geodesy_and_start(sim: Sim) -> None:
-    from sitl.geodesy import ned_to_geodetic
+    from sitl.model.geodesy import ned_to_geodetic
 
     gp = sim.wait("GLOBAL_POSITION_INT")
     lat, lon, _alt = ned_to_geodetic(sim.ap.pos[0], sim.ap.pos[1], 0.0, sim.scenario.area.home)
@@ -135,7 +135,7 @@ def test_battery_drains_with_propulsion_power(sim: Sim) -> None:
     assert used > 0
     sim.step(10.0)
     used2 = sim.ap.battery_capacity_wh - sim.ap.battery_wh
-    from sitl.vehicle import propulsion_power_w
+    from sitl.model.vehicle import propulsion_power_w
 
     hover = float(propulsion_power_w(0.0, sim.scenario.fleet.propulsion))
     assert abs((used2 - used) - hover * 10.0 / 3600.0) < 0.01

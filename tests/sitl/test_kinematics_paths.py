@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 import sitl.fleet as fleet_module
 from sitl.fleet import Fleet, FleetConfig
-from sitl.vehicle import VehicleLimits, integrate, integrate_one
+from sitl.model.vehicle import VehicleLimits, integrate, integrate_one
 
 finite = st.floats(-60.0, 60.0, allow_nan=False, allow_infinity=False)
 vec = st.tuples(finite, finite, finite)

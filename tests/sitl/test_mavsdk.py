@@ -19,7 +19,7 @@ from mavsdk.plugins.mission import MissionItem, MissionPlan  # noqa: E402
 from mavsdk.plugins.offboard import PositionNedYaw, VelocityNedYaw  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode  # noqa: E402
 
-from sitl.geodesy import ned_to_geodetic  # noqa: E402
+from sitl.model.geodesy import ned_to_geodetic  # noqa: E402
 
 SPEEDUP = 3.0
 pytestmark = pytest.mark.timeout(150)

@@ -7,7 +7,7 @@ import math
 import pytest
 from conftest import M, Sim
 
-from sitl.geodesy import ned_to_geodetic
+from sitl.model.geodesy import ned_to_geodetic
 
 pytestmark = pytest.mark.timeout(90)
 

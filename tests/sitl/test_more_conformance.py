@@ -28,7 +28,7 @@ def test_get_home_position_legacy(sim: Sim) -> None:
 
 
 def test_legacy_float_mission_items_accepted(sim: Sim) -> None:
-    from sitl.geodesy import ned_to_geodetic
+    from sitl.model.geodesy import ned_to_geodetic
 
     lat, lon, _ = ned_to_geodetic(20, 30, 0, sim.scenario.area.home)
     sim.mav.mission_count_send(1, 1, 1, 0)

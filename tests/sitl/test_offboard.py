@@ -188,7 +188,7 @@ def test_offset_frames(flying: Sim) -> None:
 
 
 def test_global_int_setpoint(flying: Sim) -> None:
-    from sitl.geodesy import ned_to_geodetic
+    from sitl.model.geodesy import ned_to_geodetic
 
     enter_offboard(flying, mask=POS, x=flying.local_pos()[0], y=flying.local_pos()[1], z=-10)
     n, e = flying.ap.pos[0] + 15, flying.ap.pos[1] + 10

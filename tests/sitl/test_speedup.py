@@ -10,7 +10,7 @@ import pytest
 from conftest import M, make_scenario
 from pymavlink import mavutil
 
-from sitl.geodesy import ned_to_geodetic
+from sitl.model.geodesy import ned_to_geodetic
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -12,9 +12,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mav
 
+from mavproto.px4_modes import Px4Mode, mode_from_heartbeat, mode_from_request
+from mavproto.signing import SignatureVerifier, check_key, timestamp_now
 from sitl.clock import LockstepClock, ScaledClock
 from sitl.mavlink.mission import MissionItem, validate_plan
-from sitl.mavlink.modes import FlightMode, mode_from_custom_mode, mode_from_numbers
 from sitl.mavlink.params import (
     INT32,
     REAL32,
@@ -24,21 +25,20 @@ from sitl.mavlink.params import (
     param_specs,
 )
 from sitl.mavlink.setpoints import SetpointError, parse_local
-from sitl.mavlink.signing import SignatureVerifier, parse_key, timestamp_now
 from sitl.mavlink.telemetry import StreamScheduler
 
 pytestmark = pytest.mark.timeout(30)
 
 
 def test_px4_custom_mode_numbers() -> None:
-    assert FlightMode.AUTO_LOITER.custom_mode == (4 << 16) | (3 << 24)
-    assert FlightMode.OFFBOARD.custom_mode == 6 << 16
-    for m in FlightMode:
-        assert mode_from_custom_mode(m.custom_mode) is m
-    assert mode_from_numbers(4, 0) is FlightMode.AUTO_MISSION
-    assert mode_from_numbers(3, 7) is FlightMode.POSCTL  # sub only matters for AUTO
-    assert mode_from_numbers(42, 0) is None
-    assert not FlightMode.OFFBOARD.base_mode_flags & mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+    assert Px4Mode.AUTO_LOITER.custom_mode == (4 << 16) | (3 << 24)
+    assert Px4Mode.OFFBOARD.custom_mode == 6 << 16
+    for m in Px4Mode:
+        assert mode_from_heartbeat(m.custom_mode) is m
+    assert mode_from_request(4, 0) is Px4Mode.AUTO_MISSION
+    assert mode_from_request(3, 7) is Px4Mode.POSCTL  # sub only matters for AUTO
+    assert mode_from_request(42, 0) is None
+    assert not Px4Mode.OFFBOARD.base_mode_flags & mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
 
 
 @given(st.integers(min_value=-(2**31), max_value=2**31 - 1))
@@ -132,7 +132,7 @@ def test_signature_verifier_replay_and_key() -> None:
     assert v.check(unsigned, 0) == (False, "unsigned")
     assert v.check(unsigned, 109)[0] is True  # RADIO_STATUS may come unsigned
     with pytest.raises(ValueError):
-        parse_key("00" * 31)
+        check_key("00" * 31)
 
 
 def test_stream_scheduler_rates_phase_and_changes() -> None:

@@ -1,41 +1,21 @@
-"""The policy interface and the name -> policy registry."""
+"""Policies by name: the heuristics' registry, exported policy files, and the per-UAV mix a
+scenario asks for."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from typing import Protocol
+from collections.abc import Sequence
+from dataclasses import fields
 
 import numpy as np
 
+from policies.heuristics import aoi, packet_loss
+from policies.runtime.onnx_policy import OnnxPolicy, is_policy_file
+from policies.runtime.protocol import Policy, PolicyError, PolicyFactory
 from scenarios.schema import Problem, Scenario
-from sitl.interface import Action, Observation
-
-
-class PolicyError(Exception):
-    """A policy cannot be used for this scenario (unknown name, wrong problem, bad file)."""
-
-
-class Policy(Protocol):
-    """Maps Observations (any leading batch shape) to Actions of the same leading shape."""
-
-    name: str
-    problem: Problem
-
-    def reset(self, seed: int | Sequence[int]) -> None:
-        """Start of an episode: clear memory, reseed any randomness. With a sequence, one seed
-        per element of the first batch dimension (one per world), so that each episode's
-        decisions depend on its own seed only."""
-
-    def act(self, obs: Observation) -> Action:
-        """One decision per UAV in `obs`."""
-
-
-PolicyFactory = Callable[[Scenario], Policy]
+from sitl.model.interface import Action, Observation
 
 
 def _registry() -> dict[str, tuple[Problem, PolicyFactory]]:
-    from policies.heuristics import aoi, packet_loss
-
     return {
         "rsa": (Problem.PACKET_LOSS, packet_loss.RandomSA),
         "chsa": (Problem.PACKET_LOSS, packet_loss.ChannelSA),
@@ -52,8 +32,6 @@ def policy_names(problem: Problem | None = None) -> list[str]:
 
 def load_policy(name: str, scenario: Scenario) -> Policy:
     """A policy by heuristic name, or an exported policy file (policies.runtime.onnx_policy)."""
-    from policies.runtime.onnx_policy import OnnxPolicy, is_policy_file
-
     if is_policy_file(name):
         return OnnxPolicy(name, scenario)
     reg = _registry()
@@ -95,8 +73,6 @@ class PerUavPolicy:
             p.reset(seed)
 
     def act(self, obs: Observation) -> Action:
-        from dataclasses import fields
-
         base = self.default.act(obs)
         out = {f.name: np.array(getattr(base, f.name), copy=True) for f in fields(Action)}
         for k, pol in self.overrides.items():

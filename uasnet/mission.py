@@ -24,10 +24,10 @@ from tqdm import tqdm
 from policies.evaluate import SUM_FIELDS, EpisodeLog, summarise
 from scenarios.errors import UserError
 from scenarios.schema import Scenario
-from sitl.field import sensor_positions
-from sitl.trajectories import waypoints
+from sitl.model.field import sensor_positions
+from sitl.model.trajectories import waypoints
 
-CLI = [sys.executable, "-m", "scenarios.cli"]
+CLI = [sys.executable, "-m", "uasnet"]
 
 
 @dataclass(frozen=True)

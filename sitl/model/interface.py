@@ -14,11 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-from numpy.typing import NDArray
 
-F = NDArray[np.float64]
-I64 = NDArray[np.int64]
-B = NDArray[np.bool_]
+from sitl.model.arrays import BoolArray, FloatArray, IntArray
 
 NO_SENSOR = -1
 """Action.sensor value meaning: schedule nobody this frame."""
@@ -33,40 +30,40 @@ class Observation:
     construction; `report_age_s` says by how much (+inf: never reported).
     """
 
-    time_s: F
+    time_s: FloatArray
     """(...) mission time at the start of this frame."""
-    uav_index: I64
+    uav_index: IntArray
     """(...) which UAV this is (0-based)."""
-    position_ned_m: F
+    position_ned_m: FloatArray
     """(..., 3) own position in the area's NED frame."""
-    velocity_ned_m_s: F
+    velocity_ned_m_s: FloatArray
     """(..., 3) own velocity."""
-    channel_gain_db: F
+    channel_gain_db: FloatArray
     """(..., J) channel power gain |h_est|^2 measured this frame from the beacon replies (dB);
     -inf where the sensor is out of range."""
-    mean_gain_db: F
+    mean_gain_db: FloatArray
     """(..., J) large-scale gain (path loss only) to each sensor at the current position (dB)."""
-    in_range: B
+    in_range: BoolArray
     """(..., J) sensor within the radio's coverage radius."""
-    sensor_ne_m: F
+    sensor_ne_m: FloatArray
     """(..., J, 2) sensor positions (north_m, east_m): surveyed, known to every UAV."""
-    report_age_s: F
+    report_age_s: FloatArray
     """(..., J) time since the sensor last reported to this UAV; +inf if never."""
-    report_queue: F
+    report_queue: FloatArray
     """(..., J) queue length (packets) in that report; 0 if never."""
-    report_battery: F
+    report_battery: FloatArray
     """(..., J) battery level (units) in that report; 0 if never."""
-    report_visit_delta_s: F
+    report_visit_delta_s: FloatArray
     """(..., J, I) delta[p] = t - TVR_p from that report (Algorithm 1); +inf if p never visited."""
-    aoi_s: F
+    aoi_s: FloatArray
     """(..., J) age of information of each sensor as the swarm knows it."""
-    mean_field_velocity_ne_m_s: F
+    mean_field_velocity_ne_m_s: FloatArray
     """(..., 2) mean of the other UAVs' last horizontal velocity commands."""
-    mean_field_sensor_share: F
+    mean_field_sensor_share: FloatArray
     """(..., J) share of the other UAVs that scheduled each sensor last frame."""
-    waypoint_index: I64
+    waypoint_index: IntArray
     """(...) index of the waypoint being flown to (-1: no preconfigured trajectory)."""
-    waypoint_ne_m: F
+    waypoint_ne_m: FloatArray
     """(..., 2) that waypoint (NaN without trajectory)."""
 
     @property
@@ -95,13 +92,13 @@ class Action:
     aoi_modulation and `speed_m_s` is not read.
     """
 
-    sensor: I64
+    sensor: IntArray
     """(...) scheduled sensor index, or NO_SENSOR."""
-    modulation: I64
+    modulation: IntArray
     """(...) phi in 1..max_modulation (1 BPSK, 2 QPSK, 3 8PSK, >=4 2^phi-QAM)."""
-    speed_m_s: F
+    speed_m_s: FloatArray
     """(...) cruise speed along the trajectory."""
-    velocity_ne_m_s: F
+    velocity_ne_m_s: FloatArray
     """(..., 2) horizontal velocity command (north, east)."""
 
     @staticmethod

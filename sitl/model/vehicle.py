@@ -11,11 +11,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from scenarios.schema import Limits, Propulsion
-
-FloatArray = NDArray[np.float64]
+from sitl.model.arrays import FloatArray
 
 
 @dataclass(frozen=True)

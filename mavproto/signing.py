@@ -1,11 +1,11 @@
-"""MAVLink 2 message signing for the link (mavlink.io/en/guide/message_signing.html).
+"""MAVLink 2 message signing (mavlink.io/en/guide/message_signing.html), for both ends.
 
-Outgoing frames are signed by pymavlink. Incoming frames are checked here
-rather than by pymavlink, because pymavlink stores a stream's timestamp
-before it checks the signature (a forged frame with a future timestamp would
-then lock out the real sender). Here a frame passes only when its signature is
-right and its timestamp is newer than the last *accepted* one of its stream
-(link id, system, component); a new stream may be at most 60 s behind our clock.
+Outgoing frames are signed by pymavlink (`sign_outgoing`). Incoming frames are checked here
+rather than by pymavlink, because pymavlink stores a stream's timestamp before it checks the
+signature (a forged frame with a future timestamp would then lock out the real sender). Here
+a frame passes only when its signature is right and its 48-bit timestamp is newer than the
+last *accepted* one of its stream (link id, system, component); a new stream may be at most
+60 s behind our own clock.
 """
 
 from __future__ import annotations
@@ -13,8 +13,7 @@ from __future__ import annotations
 import hashlib
 import time
 from collections.abc import Callable
-
-from autopilot_bridge.errors import BridgeError
+from typing import Any
 
 KEY_BYTES = 32
 EPOCH_2015_UNIX_S = 1_420_070_400.0
@@ -26,7 +25,7 @@ SIGNATURE_BYTES = 13
 MSG_ID_RADIO_STATUS = 109  # the spec lets radios send this unsigned
 
 
-class SigningKeyError(BridgeError, ValueError):
+class SigningKeyError(ValueError):
     """A signing key that is not 32 bytes (or 64 hex characters)."""
 
 
@@ -48,13 +47,29 @@ def timestamp_now(wall: Callable[[], float] = time.time) -> int:
     return int((wall() - EPOCH_2015_UNIX_S) * TICKS_PER_S)
 
 
+def sign_outgoing(mav: Any, key: bytes, wall: Callable[[], float] = time.time) -> None:
+    """Make a pymavlink MAVLink object sign every frame it packs with `key` (link id 0)."""
+    mav.signing.secret_key = check_key(key)
+    mav.signing.sign_outgoing = True
+    mav.signing.link_id = 0
+    mav.signing.timestamp = timestamp_now(wall)
+
+
+def keep_timestamp_current(mav: Any, wall: Callable[[], float] = time.time) -> None:
+    """Before packing: a signing timestamp never behind the wall clock (pymavlink only counts
+    up by one per frame, so a quiet link's timestamps would fall behind and be refused)."""
+    if mav.signing.sign_outgoing:
+        mav.signing.timestamp = max(mav.signing.timestamp, timestamp_now(wall))
+
+
 class SignatureVerifier:
     """Checks whole incoming MAVLink 2 frames against the key, with a per-stream replay guard."""
 
     def __init__(self, key: bytes, wall: Callable[[], float] = time.time) -> None:
         self._key = check_key(key)
         self._wall = wall
-        self._streams: dict[tuple[int, int, int], int] = {}
+        self.streams: dict[tuple[int, int, int], int] = {}
+        """The last accepted timestamp of each stream (link id, system id, component id)."""
         self.accepted = 0
         self.rejected = 0
 
@@ -71,14 +86,14 @@ class SignatureVerifier:
         link_id = frame[-SIGNATURE_BYTES]
         ts = int.from_bytes(frame[-12:-6], "little")
         stream = (link_id, frame[5], frame[6])
-        last = self._streams.get(stream)
+        last = self.streams.get(stream)
         if last is not None and ts <= last:
             return self._no("replayed or old timestamp")
         if last is None and ts + NEW_STREAM_MAX_BEHIND_TICKS < timestamp_now(self._wall):
             return self._no("timestamp more than 60 s old")
         if hashlib.sha256(self._key + frame[:-6]).digest()[:6] != frame[-6:]:
             return self._no("bad signature")
-        self._streams[stream] = ts
+        self.streams[stream] = ts
         self.accepted += 1
         return True, ""
 

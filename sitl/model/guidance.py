@@ -6,17 +6,18 @@ vehicle at its control rate: the same law on both sides."""
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
-from sitl.vehicle import VehicleLimits
-
-F = NDArray[np.float64]
-I64 = NDArray[np.int64]
+from sitl.model.arrays import FloatArray, IntArray
+from sitl.model.vehicle import VehicleLimits
 
 
 def follow_waypoints(
-    loop_ne_m: F, wp_index: I64, pos_ne_m: F, speed_m_s: F, accept_m: F
-) -> tuple[I64, F]:
+    loop_ne_m: FloatArray,
+    wp_index: IntArray,
+    pos_ne_m: FloatArray,
+    speed_m_s: FloatArray,
+    accept_m: FloatArray,
+) -> tuple[IntArray, FloatArray]:
     """One step of waypoint-loop following: (new waypoint index, horizontal command).
 
     loop_ne_m: (..., N, 2) the closed loop of each vehicle; wp_index (...), pos_ne_m
@@ -30,7 +31,7 @@ def follow_waypoints(
     pos = np.asarray(pos_ne_m, dtype=np.float64)
     speed = np.asarray(speed_m_s, dtype=np.float64)
 
-    def at(k: I64) -> F:
+    def at(k: IntArray) -> FloatArray:
         return np.take_along_axis(loop_ne_m, k[..., None, None], axis=-2)[..., 0, :]
 
     target, prev = at(idx), at((idx - 1) % n_wp)
@@ -46,7 +47,9 @@ def follow_waypoints(
     return idx, d * (speed / np.maximum(dist, 1e-9))[..., None]
 
 
-def geofence(cmd_ne_m_s: F, pos_ne_m: F, size_m: F, lim: VehicleLimits) -> F:
+def geofence(
+    cmd_ne_m_s: FloatArray, pos_ne_m: FloatArray, size_m: FloatArray, lim: VehicleLimits
+) -> FloatArray:
     """Limit the horizontal command toward each edge of the area [0, size] so the vehicle
     stops before it: at distance d the outward speed is at most min(sqrt(a_max d), Kp d)
     (braking at half the acceleration limit, which leaves room for the velocity lag;

@@ -14,10 +14,10 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.special import j0
 
 from scenarios.schema import Channel, Fading
+from sitl.model.arrays import FloatArray
 
 SPEED_OF_LIGHT_M_S = 299_792_458.0
 
-FloatArray = NDArray[np.float64]
 
 REL_TOL = 1e-9
 """Relative slack of the comparisons that the equations make exact ("reaches", whole units)."""

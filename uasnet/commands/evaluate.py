@@ -6,14 +6,29 @@ import argparse
 import sys
 from pathlib import Path
 
-from policies.evaluate import run_episodes, summarise
-from policies.plots import plot_costs, plot_trajectories
-from scenarios.errors import UserError
-from scenarios.files import versions, write_json, write_text
-from scenarios.loader import dump_resolved, load_scenario
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario YAML file (or a shipped name such as demo)")
+    p.add_argument("--policy", help="policy name (default: the scenario's policy.default)")
+    p.add_argument("--episodes", type=int, help="number of episodes (default: run.episodes)")
+    p.add_argument("--seed", type=int, help="run seed (default: run.seed)")
+    p.add_argument("--out", help="output folder (default: run.output_dir)")
+    p.add_argument(
+        "--substeps",
+        type=int,
+        help="vehicle sub-steps per frame (default: time.train_substeps; the SITL's rate is "
+        "physics_hz x dt_frame_s)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
-def run_eval(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
+    from policies.evaluate import run_episodes, summarise
+    from policies.plots import plot_costs, plot_trajectories
+    from scenarios.errors import UserError
+    from scenarios.files import versions, write_json, write_text
+    from scenarios.loader import dump_resolved, load_scenario
+
     scenario = load_scenario(args.scenario)
     episodes = args.episodes if args.episodes is not None else scenario.run.episodes
     seed = args.seed if args.seed is not None else scenario.run.seed

@@ -34,15 +34,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from scenarios.schema import InitialFill, Problem, Scenario, StartLayout
-from sitl.channel import ChannelModel, aged_gain
-from sitl.field import sensor_positions
-from sitl.guidance import follow_waypoints, geofence
-from sitl.interface import NO_SENSOR, Action, Observation
-from sitl.trajectories import waypoints as trajectory_waypoints
-from sitl.vehicle import VehicleLimits, integrate, propulsion_power_w
-
-F = NDArray[np.float64]
-I64 = NDArray[np.int64]
+from sitl.model.arrays import FloatArray, IntArray
+from sitl.model.channel import ChannelModel, aged_gain
+from sitl.model.field import sensor_positions
+from sitl.model.guidance import follow_waypoints, geofence
+from sitl.model.interface import NO_SENSOR, Action, Observation
+from sitl.model.trajectories import waypoints as trajectory_waypoints
+from sitl.model.vehicle import VehicleLimits, integrate, propulsion_power_w
 
 # Outcome codes of one UAV's frame (FrameResult.outcome).
 IDLE, SUCCESS, FADED, NO_ENERGY, COLLIDED, OUT_OF_RANGE = 0, 1, 2, 3, 4, 5
@@ -53,34 +51,34 @@ OUTCOME_NAMES = ("idle", "success", "faded", "no_energy", "collided", "out_of_ra
 class FrameResult:
     """What one frame cost, per world (B,) unless noted."""
 
-    fading_loss: I64
+    fading_loss: IntArray
     """Transmissions that failed on the faded channel (sum of the thesis' binary f_ij)."""
-    overflow: I64
+    overflow: IntArray
     """Packets dropped by full queues (g_j)."""
-    generated: I64
-    delivered: I64
-    transmissions: I64
-    failed_packets: I64
+    generated: IntArray
+    delivered: IntArray
+    transmissions: IntArray
+    failed_packets: IntArray
     """Packets those failed transmissions carried (they stay queued: ARQ)."""
-    queued: I64
+    queued: IntArray
     """Packets in all queues at the end of the frame (after arrivals)."""
-    collisions: I64
-    energy_outages: I64
-    sensor_energy_j: F
-    uav_energy_j: F
-    aoi_mean_s: F
-    aoi_max_s: F
-    outcome: I64
+    collisions: IntArray
+    energy_outages: IntArray
+    sensor_energy_j: FloatArray
+    uav_energy_j: FloatArray
+    aoi_mean_s: FloatArray
+    aoi_max_s: FloatArray
+    outcome: IntArray
     """(B, I) outcome code per UAV (see OUTCOME_NAMES)."""
-    packets: I64
+    packets: IntArray
     """(B, I) packets each UAV received."""
 
     @property
-    def packet_loss(self) -> I64:
+    def packet_loss(self) -> IntArray:
         return self.fading_loss + self.overflow
 
 
-def initial_positions(scenario: Scenario, wps: F | None) -> F:
+def initial_positions(scenario: Scenario, wps: FloatArray | None) -> FloatArray:
     """(I, 2) start positions (north_m, east_m) of the fleet (for start: random, the area
     centre: the world draws the real ones per episode)."""
     fl = scenario.fleet
@@ -175,7 +173,7 @@ class World:
         self.last_sensor = np.full((B, I), NO_SENSOR, dtype=np.int64)
         self.begin_frame()
 
-    def _initial_fill(self, fill: InitialFill, cap: int) -> I64:
+    def _initial_fill(self, fill: InitialFill, cap: int) -> IntArray:
         J = self.n_sensor
         if fill is InitialFill.EMPTY:
             return np.zeros((self.batch, J), dtype=np.int64)
@@ -259,7 +257,7 @@ class World:
         )
 
     # --------------------------------------------------------------------- step
-    def _check_action(self, action: Action) -> tuple[I64, I64]:
+    def _check_action(self, action: Action) -> tuple[IntArray, IntArray]:
         B, I, J = self.batch, self.n_uav, self.n_sensor
         sensor = np.asarray(action.sensor, dtype=np.int64)
         if sensor.shape != (B, I):
@@ -314,7 +312,10 @@ class World:
         )
 
     def set_vehicles(
-        self, position_ned_m: F, velocity_ned_m_s: F, waypoint_index: I64 | None = None
+        self,
+        position_ned_m: FloatArray,
+        velocity_ned_m_s: FloatArray,
+        waypoint_index: IntArray | None = None,
     ) -> None:
         """Vehicle state from an external driver, shape (B, I, 3) each, and (packet-loss
         problem) the waypoint each vehicle is flying to, shape (B, I)."""
@@ -335,7 +336,7 @@ class World:
         self.time_s = self.frame * self.dt
         self.begin_frame()
 
-    def _transmit(self, sensor: I64, phi: I64) -> dict[str, NDArray]:
+    def _transmit(self, sensor: IntArray, phi: IntArray) -> dict[str, NDArray]:
         B, I = self.batch, self.n_uav
         t = self.time_s
         bi = np.broadcast_to(np.arange(B)[:, None], (B, I))
@@ -399,10 +400,10 @@ class World:
             "packets": np.where(ok, n, 0),
         }
 
-    def _aged(self, g: F, x: F, speed: F, w: F) -> F:
+    def _aged(self, g: FloatArray, x: FloatArray, speed: FloatArray, w: FloatArray) -> FloatArray:
         return aged_gain(g, x, self.channel.rho(speed), w[..., 0], w[..., 1])
 
-    def _fence_in(self, size: F) -> None:
+    def _fence_in(self, size: FloatArray) -> None:
         """The hard edge of the geofence: a vehicle pushed past the area's edge (by the
         velocity lag under a mixed command, or by the wind) is put back on it and loses its
         outward velocity. (Whole (B, I, 3) arrays against full-shape bounds: numpy is several
@@ -414,7 +415,7 @@ class World:
         np.copyto(self.vel, np.maximum(self.vel, 0.0), where=low)
         np.copyto(self.vel, np.minimum(self.vel, 0.0), where=high)
 
-    def _sensors_evolve(self) -> tuple[I64, I64]:
+    def _sensors_evolve(self) -> tuple[IntArray, IntArray]:
         J = self.n_sensor
         s = self.scenario.sensors
         u = self._u
@@ -428,7 +429,7 @@ class World:
         self.battery = np.minimum(s.battery_levels, self.battery + harvest)
         return dropped.sum(axis=1), arrive.sum(axis=1)
 
-    def _move(self, action: Action) -> F:
+    def _move(self, action: Action) -> FloatArray:
         """Integrate the fleet over one frame; returns propulsion energy (J) per world."""
         sc = self.scenario
         lim = self.limits

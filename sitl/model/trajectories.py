@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from scenarios.loader import ScenarioError, resolve_path
 from scenarios.schema import Scenario, TrajectoryKind
-from sitl.field import read_points_csv
+from sitl.model.field import read_points_csv
 
 
 def _resample_loop(poly: NDArray[np.float64], n: int) -> NDArray[np.float64]:

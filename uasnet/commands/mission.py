@@ -6,10 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from scenarios.errors import UserError
-from scenarios.files import versions, write_json, write_text
-from scenarios.loader import dump_resolved, load_scenario
-
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario YAML file (or a shipped name such as demo)")
@@ -43,10 +39,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")  # fmt: skip
 
 
-def run_mission(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     # imported here: building the `uasnet` parser must not load matplotlib, tqdm, ...
-    from policies.mission import MissionPorts, episode_log, fly_mission, mission_metrics
     from policies.plots import plot_costs, plot_trajectories
+    from scenarios.errors import UserError
+    from scenarios.files import versions, write_json, write_text
+    from scenarios.loader import dump_resolved, load_scenario
+    from uasnet.mission import MissionPorts, episode_log, fly_mission, mission_metrics
 
     scenario = load_scenario(args.scenario)
     speedup = args.speedup if args.speedup is not None else scenario.run.speedup

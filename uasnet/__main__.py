@@ -1,0 +1,5 @@
+"""`python -m uasnet`: the `uasnet` command."""
+
+from uasnet.cli import main
+
+raise SystemExit(main())
