@@ -40,7 +40,8 @@ def run_companion(scenario: Scenario, args: argparse.Namespace) -> int:
             ) as vehicle:
                 runner = CompanionRunner(
                     scenario, args.uav, vehicle, radio, policy, clock, DecisionLog(args.log),
-                    RunnerOptions(land_at_end=not args.hold_at_end, lockstep=lockstep),
+                    RunnerOptions(land_at_end=not args.hold_at_end, lockstep=lockstep,
+                                  run_seed=args.seed),
                 )  # fmt: skip
                 report = runner.run()
         finally:

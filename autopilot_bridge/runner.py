@@ -28,6 +28,7 @@ from autopilot_bridge.radio import BeaconArgs, RadioClient, ScanReport, Survey
 from autopilot_bridge.vehicle import Vehicle
 from sitl.model.geodesy import geodetic_to_ned
 from sitl.model.guidance import follow_waypoints, geofence
+from sitl.model.seeds import episode_seeds
 from sitl.model.trajectories import waypoints
 from sitl.model.vehicle import VehicleLimits
 
@@ -60,6 +61,11 @@ class RunnerOptions:
     position_hz: float | None = 50.0
     """Ask the vehicle for LOCAL_POSITION_NED at this rate (SET_MESSAGE_INTERVAL; PX4's
     onboard default is 10 Hz; None: leave it). Lockstep: twice physics_hz."""
+    run_seed: int | None = None
+    """The run's seed (None: the scenario's run.seed). The policy draws its random numbers
+    from this UAV's stream of the run's first episode, `policy_stream(episode_seeds(seed,
+    1)[0], uav)` (sitl.model.seeds), exactly what `uasnet eval --episodes 1 --seed S` draws
+    for this UAV."""
     fresh_state: bool = True
     """Real time: when a frame's scan arrives, decide on the next LOCAL_POSITION_NED (at
     most 2 / position_hz later) rather than on the last one, so the decision and its
@@ -149,6 +155,9 @@ class CompanionRunner:
         self.clock = clock
         self.log = log or DecisionLog(None)
         self.opt = options or RunnerOptions()
+        run_seed = scenario.run.seed if self.opt.run_seed is None else self.opt.run_seed
+        self.episode_seed = episode_seeds(run_seed, 1)[0]
+        """The seed of this UAV's policy stream: policy_stream(episode_seed, uav)."""
         self.limits = VehicleLimits.from_config(scenario.fleet.limits)
         self.size = np.asarray(scenario.area.size_m, dtype=np.float64)
         loops = waypoints(scenario)
@@ -327,6 +336,7 @@ class CompanionRunner:
                 "sensor": b.sensor, "modulation": b.modulation, "speed_m_s": b.speed_m_s,
                 "velocity_ne_m_s": list(b.velocity_ne_m_s), "waypoint_index": wp,
                 "outcome": outcome, "packets": packets,
+                "policy_stream": {"episode_seed": self.episode_seed, "uav": self.uav},
             })  # fmt: skip
             frame = scan.frame + 1
 
@@ -338,7 +348,7 @@ class CompanionRunner:
             0, 0.0, np.full(j, -np.inf), np.zeros(j, dtype=bool), np.full(j, -200.0),
             np.zeros(j), np.zeros(2), np.zeros(j),
         )  # fmt: skip
-        self.policy.reset(self.sc.run.seed)
+        self.policy.reset(self.episode_seed)
         self.policy.act(knowledge.observation(blank, np.zeros(3), np.zeros(3)))
 
     def finish(self) -> None:
@@ -358,7 +368,7 @@ class CompanionRunner:
         check_survey(survey, self.sc, self.uav)
         knowledge = Knowledge(survey)
         self.warm_up(knowledge)
-        self.policy.reset(self.sc.run.seed)
+        self.policy.reset(self.episode_seed)
         position_hz = 2.0 * self.sc.time.physics_hz if self.opt.lockstep else self.opt.position_hz
         if position_hz is not None:
             out = self.vehicle.set_message_interval(LOCAL_POSITION_NED, position_hz)

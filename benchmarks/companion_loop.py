@@ -175,8 +175,8 @@ def worker(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------------------ the parts
 def latency(scenario: str, speedup: float, policy: str, tmp: Path) -> dict[str, Any]:
-    from policies.evaluate import episode_seeds
     from scenarios.loader import load_scenario
+    from sitl.model.seeds import episode_seeds
 
     sc = load_scenario(scenario)
     n = sc.fleet.count

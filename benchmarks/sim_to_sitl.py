@@ -15,6 +15,10 @@ frames after the start).
     .venv/bin/python benchmarks/sim_to_sitl.py [--scenario scenarios/demo.yaml]
         [--policies lqca,chsa] [--seeds 5] [--speedup 10] [--lockstep] [--out FILE]
 
+A policy of the other problem than the scenario's (e.g. rstd, max_aoi on demo.yaml's
+packet-loss field) flies a copy of the scenario posing that problem (`problem_copy`: same
+field and fleet; for AoI the UAVs start at home and fly the policy's velocity).
+
 --lockstep: the lockstep half of part 5. The scenario is copied with GPS noise and wind off,
 the missions run with `--lockstep` (companions control at the physics rate) and eval with
 `--substeps physics_hz * dt_frame_s`; the per-frame costs must then be equal
@@ -61,6 +65,35 @@ def quiet_copy(scenario_path: str, folder: Path) -> str:
     path = folder / f"{Path(scenario_path).stem}_quiet.yaml"
     path.write_text(yaml.safe_dump(data))
     return str(path)
+
+
+def problem_copy(scenario_path: str, problem: str, folder: Path) -> str:
+    """The scenario posing `problem` instead (AoI: no trajectory, start at home)."""
+    import yaml
+
+    data = yaml.safe_load(Path(scenario_path).read_text())
+    if data.get("problem", "packet_loss") == problem:
+        return scenario_path
+    data["problem"] = problem
+    fleet = data.setdefault("fleet", {})
+    if problem == "aoi":
+        fleet.pop("trajectory", None)
+        fleet["start"] = "home"
+    data.pop("policy", None)
+    path = folder / f"{Path(scenario_path).stem}_{problem}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def policy_problem(policy: str) -> str | None:
+    """The problem a heuristic solves (None for a policy file: the scenario's)."""
+    from policies.runtime.loader import policy_names
+    from scenarios.schema import Problem
+
+    for problem in Problem:
+        if policy.strip().lower() in policy_names(problem):
+            return problem.value
+    return None
 
 
 def run_mission(
@@ -152,12 +185,17 @@ def main() -> int:
     sc = load_scenario(scenario_path)
     if args.lockstep:
         substeps = round(sc.time.physics_hz * sc.time.dt_frame_s)
+    scenario_of = {
+        p: problem_copy(scenario_path, policy_problem(p) or sc.problem.value, base)
+        for p in policies
+    }
     result: dict[str, Any] = {
         "benchmark": "sim_to_sitl",
         "mode": "lockstep, GPS noise and wind off" if args.lockstep else "real time",
         "eval_substeps": substeps or sc.time.train_substeps,
         "scenario": sc.name,
         "scenario_path": scenario_path,
+        "scenario_per_policy": {p: Path(s).name for p, s in scenario_of.items()},
         "frames": sc.frames,
         "uavs": sc.fleet.count,
         "speedup": None if args.lockstep else args.speedup,
@@ -168,11 +206,12 @@ def main() -> int:
     try:
         for policy in policies:
             per_seed = []
+            path = scenario_of[policy]
             for seed in seeds:
-                ev = run_eval(scenario_path, policy, seed, substeps)
+                ev = run_eval(path, policy, seed, substeps)
                 out = base / f"{policy}_seed{seed}"
                 mi, wall = run_mission(
-                    scenario_path, policy, seed, args.speedup, out, sc.fleet.count, args.lockstep
+                    path, policy, seed, args.speedup, out, sc.fleet.count, args.lockstep
                 )
                 decided = decided_frames(out)
                 row = {

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from scenarios.schema import Scenario
+from sitl.model.seeds import episode_seeds
 from sitl.model.world import World
 
 MAX_BATCH = 64
@@ -31,12 +32,6 @@ COUNT_FIELDS = (
     "energy_outages",
 )
 SUM_FIELDS = (*COUNT_FIELDS, "sensor_energy_j", "uav_energy_j")
-
-
-def episode_seeds(seed: int, episodes: int) -> list[int]:
-    """Independent per-episode seeds derived from one run seed."""
-    children = np.random.SeedSequence(seed).spawn(episodes)
-    return [int(c.generate_state(1, np.uint32)[0]) for c in children]
 
 
 @dataclass

@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from policies.evaluate import episode_seeds
 from scenarios.schema import Problem, Scenario
 from sitl.model.interface import NO_SENSOR, Action
+from sitl.model.seeds import episode_seeds
 from sitl.model.world import World
 
 

@@ -67,12 +67,12 @@ COMPANION_CLOSURE = {
     "mavproto", "mavproto.px4_modes", "mavproto.radio_dialect", "mavproto.signing",
     "mavproto.udp",
     "policies", "policies.heuristics", "policies.heuristics.aoi",
-    "policies.heuristics.batch_rng", "policies.heuristics.packet_loss", "policies.runtime",
+    "policies.heuristics.packet_loss", "policies.runtime",
     "policies.runtime.features", "policies.runtime.loader", "policies.runtime.onnx_policy",
     "policies.runtime.protocol",
     "scenarios", "scenarios.errors", "scenarios.loader", "scenarios.schema",
     "sitl", "sitl.model", "sitl.model.arrays", "sitl.model.channel", "sitl.model.field",
-    "sitl.model.geodesy", "sitl.model.guidance", "sitl.model.interface",
+    "sitl.model.geodesy", "sitl.model.guidance", "sitl.model.interface", "sitl.model.seeds",
     "sitl.model.trajectories", "sitl.model.vehicle",
 }  # fmt: skip
 

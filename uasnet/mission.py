@@ -111,12 +111,15 @@ def fly_mission(
 
     The world's seed is `uasnet eval`'s for its first episode with the same run seed
     (episode_seeds(seed, 1)[0]), so a mission and `eval --episodes 1 --seed S` draw the same
-    arrivals, fading and harvests. Lockstep: the fleet's time moves only while every
-    companion waits (sitl.lockstep), and a companion that exits is dropped from it at once."""
-    from policies.evaluate import episode_seeds
+    arrivals, fading and harvests; each companion gets the run seed too, so its policy draws
+    what eval's policy draws for its UAV (sitl.model.seeds). Lockstep: the fleet's time moves
+    only while every companion waits (sitl.lockstep), and a companion that exits is dropped
+    from it at once."""
     from sitl.fleet_radio import read_records
+    from sitl.model.seeds import episode_seeds
 
-    world_seed = episode_seeds(scenario.run.seed if seed is None else seed, 1)[0]
+    run_seed = scenario.run.seed if seed is None else seed
+    world_seed = episode_seeds(run_seed, 1)[0]
 
     n = scenario.fleet.count
     records_path = out / "records.jsonl"
@@ -160,7 +163,7 @@ def fly_mission(
             cmd = [*CLI, "companion", "--connect", f"udpin://127.0.0.1:{ports.api_base + k}",
                    "--radio", f"udpout://127.0.0.1:{ports.radio_base + k}",
                    "--scenario", scenario_path, "--uav", str(k),
-                   "--log", str(decisions)]  # fmt: skip
+                   "--log", str(decisions), "--seed", str(run_seed)]  # fmt: skip
             cmd += (
                 ["--lockstep", f"{control[0]}:{control[1]}"]
                 if lockstep

@@ -9,11 +9,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from policies.heuristics.batch_rng import BatchRng
 from scenarios.schema import Problem, Scenario
 from sitl.model.arrays import FloatArray
 from sitl.model.channel import ChannelModel
 from sitl.model.interface import Action, Observation
+from sitl.model.seeds import PolicyRng
 
 
 class RandomScheduleTrajectory:
@@ -35,15 +35,15 @@ class RandomScheduleTrajectory:
         self.reset(0)
 
     def reset(self, seed: int | Sequence[int]) -> None:
-        self.rng = BatchRng(seed)
+        self.rng = PolicyRng(seed)
         self._goal: FloatArray | None = None
         self._speed: FloatArray | None = None
 
     def act(self, obs: Observation) -> Action:
         shape = obs.batch_shape
         pos = obs.position_ned_m[..., :2]
-        new_goal = self.rng.random((*shape, 2)) * self.size
-        new_speed = self.rng.uniform(self.v_lo, self.v_hi, shape)
+        new_goal = self.rng.random(obs.uav_index, (2,)) * self.size
+        new_speed = self.rng.uniform(self.v_lo, self.v_hi, obs.uav_index)
         if self._goal is None or self._goal.shape[:-1] != shape or self._speed is None:
             goal, speed = new_goal, new_speed
         else:
@@ -53,7 +53,7 @@ class RandomScheduleTrajectory:
         self._goal, self._speed = goal, speed
         d = goal - pos
         v = d * (speed / np.maximum(np.linalg.norm(d, axis=-1), 1e-9))[..., None]
-        sensor = self.rng.integers(0, obs.n_sensors, shape)
+        sensor = self.rng.integers(0, obs.n_sensors, obs.uav_index)
         return Action.aoi(sensor, v, self.modulation)
 
 

@@ -10,16 +10,18 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from policies.heuristics.batch_rng import BatchRng
 from scenarios.schema import InitialFill, Problem, Scenario
 from sitl.model.arrays import FloatArray
 from sitl.model.channel import ChannelModel, required_power_w
 from sitl.model.interface import NO_SENSOR, Action, Observation
+from sitl.model.seeds import PolicyRng
 
 
-def random_in_range(rng: BatchRng, in_range: NDArray[np.bool_]) -> NDArray[np.int64]:
+def random_in_range(
+    rng: PolicyRng, uav_index: NDArray[np.int64], in_range: NDArray[np.bool_]
+) -> NDArray[np.int64]:
     """A uniformly random in-range sensor per UAV, NO_SENSOR where none is in range."""
-    u = np.where(in_range, rng.random(in_range.shape), -1.0)
+    u = np.where(in_range, rng.random(uav_index, in_range.shape[-1:]), -1.0)
     pick = np.argmax(u, axis=-1)
     return np.where(in_range.any(axis=-1), pick, NO_SENSOR).astype(np.int64)
 
@@ -49,20 +51,20 @@ class RandomSA:
         self.reset(0)
 
     def reset(self, seed: int | Sequence[int]) -> None:
-        self.rng = BatchRng(seed)
+        self.rng = PolicyRng(seed)
         self._wp: NDArray[np.int64] | None = None
         self._speed: FloatArray | None = None
 
     def act(self, obs: Observation) -> Action:
         shape = obs.batch_shape
-        new_speed = self.levels[self.rng.integers(0, len(self.levels), shape)]
+        new_speed = self.levels[self.rng.integers(0, len(self.levels), obs.uav_index)]
         if self._wp is None or self._wp.shape != shape or self._speed is None:
             speed = new_speed
         else:
             speed = np.where(obs.waypoint_index != self._wp, new_speed, self._speed)
         self._wp, self._speed = obs.waypoint_index.copy(), speed
-        sensor = random_in_range(self.rng, obs.in_range)
-        modulation = self.rng.integers(1, self.top + 1, shape)
+        sensor = random_in_range(self.rng, obs.uav_index, obs.in_range)
+        modulation = self.rng.integers(1, self.top + 1, obs.uav_index)
         return Action.packet_loss(sensor, modulation, speed)
 
 

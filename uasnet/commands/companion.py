@@ -20,6 +20,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", required=True, help="scenario YAML (the fleet's own)")
     p.add_argument("--uav", type=int, required=True, help="this UAV's index (0-based)")
     p.add_argument("--policy", help="heuristic name (default: the scenario's policy for this UAV)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        help="run seed (default: run.seed): the policy draws what `uasnet eval --episodes 1 "
+        "--seed S` draws for this UAV",
+    )
     p.add_argument("--speedup", type=float, help="the SITL's speed-up (default: run.speedup)")
     p.add_argument(
         "--lockstep",
