@@ -11,3 +11,7 @@ class UserError(Exception):
 
     exit_code = 2
     """The process exit status when this ends a command."""
+
+
+class ScenarioError(UserError):
+    """A scenario file cannot be used; the message names file, field and expectation."""

@@ -2,23 +2,42 @@
 
 Every constant of the world model (docs/model.md) is a field here with the
 default the model page gives. Models forbid unknown keys so that a typo in a
-scenario file is an error, not a silently ignored setting.
+scenario file is an error, not a silently ignored setting. Every number is finite and
+bounded, and the sizes of a run (frames, physics steps, UAVs x sensors, ports) are held
+to what this machine can run, so that a file that passes `uasnet scenario check` runs.
 """
 
 from __future__ import annotations
 
+import ipaddress
+import re
 from enum import StrEnum
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-PositiveFloat = Annotated[float, Field(gt=0)]
-NonNegFloat = Annotated[float, Field(ge=0)]
+BIG = 1e9
+"""Upper bound of the physical constants that have no natural one (finite, representable)."""
+PositiveFloat = Annotated[float, Field(gt=0, le=BIG)]
+NonNegFloat = Annotated[float, Field(ge=0, le=BIG)]
 Probability = Annotated[float, Field(ge=0, le=1)]
+Decibels = Annotated[float, Field(ge=-400, le=400)]
+Speed = Annotated[float, Field(gt=0, le=200)]
+"""m/s: a multirotor's limits (MPC_XY_VEL_MAX is at most 20-25 m/s on real airframes)."""
+Seed = Annotated[int, Field(ge=0, lt=2**63)]
+
+MAX_FRAMES = 100_000
+MAX_PHYSICS_STEPS_PER_FRAME = 100_000
+MAX_UAV_SENSOR_PAIRS = 200_000
+"""I x J: the batched world keeps (64 worlds, I, J) float64 arrays (100 MB each at this)."""
+AREA_MAX_M = 100_000.0
+"""The area is mapped to WGS-84 by a local tangent plane: keep it within 100 km."""
+PX4_API_LOCAL_OFFSET = 40
+PX4_GCS_LOCAL_OFFSET = 4020
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Problem(StrEnum):
@@ -33,21 +52,23 @@ class Home(_Model):
 
     lat_deg: Annotated[float, Field(ge=-90, le=90)] = 41.1780
     lon_deg: Annotated[float, Field(ge=-180, le=180)] = -8.5960
-    alt_m: float = 0.0
+    alt_m: Annotated[float, Field(ge=-500, le=9000)] = 0.0
 
 
 class Area(_Model):
-    size_m: tuple[PositiveFloat, PositiveFloat] = (1000.0, 1000.0)
+    size_m: tuple[
+        Annotated[float, Field(ge=1, le=AREA_MAX_M)], Annotated[float, Field(ge=1, le=AREA_MAX_M)]
+    ] = (1000.0, 1000.0)
     """Extent (north, east) of the field in metres."""
     home: Home = Home()
 
 
 class TimeConfig(_Model):
-    dt_frame_s: PositiveFloat = 1.0
+    dt_frame_s: Annotated[float, Field(ge=1e-3, le=3600)] = 1.0
     """Decision frame: every UAV decides once per frame."""
-    duration_s: PositiveFloat = 120.0
+    duration_s: Annotated[float, Field(gt=0, le=1e7)] = 120.0
     """Episode (mission) length; the episode has duration_s / dt_frame_s frames."""
-    physics_hz: PositiveFloat = 100.0
+    physics_hz: Annotated[float, Field(ge=1, le=10_000)] = 100.0
     """Vehicle integration rate inside the SITL."""
     train_substeps: Annotated[int, Field(ge=1, le=1000)] = 10
     """Vehicle integration sub-steps per frame in the in-process envs."""
@@ -59,6 +80,16 @@ class TimeConfig(_Model):
             raise ValueError(
                 f"duration_s ({self.duration_s}) must be a whole number (>= 1) of "
                 f"dt_frame_s ({self.dt_frame_s})"
+            )
+        if round(frames) > MAX_FRAMES:
+            raise ValueError(
+                f"duration_s / dt_frame_s = {round(frames)} frames; at most {MAX_FRAMES}"
+            )
+        steps = self.physics_hz * self.dt_frame_s
+        if steps > MAX_PHYSICS_STEPS_PER_FRAME:
+            raise ValueError(
+                f"physics_hz x dt_frame_s = {steps:g} physics steps per frame; at most "
+                f"{MAX_PHYSICS_STEPS_PER_FRAME}"
             )
         return self
 
@@ -84,18 +115,18 @@ class InitialFill(StrEnum):
 class Sensors(_Model):
     count: Annotated[int, Field(ge=1, le=100_000)] = 30
     layout: Layout = Layout.UNIFORM
-    seed: int = 0
+    seed: Seed = 0
     """Seed of the field layout (the field is fixed for a scenario; episodes vary the rest)."""
     file: str | None = None
     """CSV of north_m,east_m rows (layout: file); relative to the scenario file."""
-    clusters: Annotated[int, Field(ge=1)] = 4
+    clusters: Annotated[int, Field(ge=1, le=100_000)] = 4
     """Number of clusters (layout: clusters)."""
-    cluster_sigma_m: PositiveFloat = 60.0
-    queue_len: Annotated[int, Field(ge=1)] = 40
+    cluster_sigma_m: Annotated[float, Field(gt=0, le=AREA_MAX_M)] = 60.0
+    queue_len: Annotated[int, Field(ge=1, le=1_000_000)] = 40
     """D: queue capacity in packets."""
     lambda_pkt: Probability = 0.3
     """Bernoulli packet-arrival probability per frame."""
-    battery_levels: Annotated[int, Field(ge=1)] = 50
+    battery_levels: Annotated[int, Field(ge=1, le=1_000_000)] = 50
     """E: battery capacity in energy units."""
     energy_unit_j: PositiveFloat = 1e-3
     """Energy of one battery unit (J); the thesis' literal reading is 1.0 (see docs/model.md)."""
@@ -103,7 +134,7 @@ class Sensors(_Model):
     """Bernoulli harvesting probability per frame (one unit)."""
     initial_queue: InitialFill = InitialFill.UNIFORM
     initial_battery: InitialFill = InitialFill.UNIFORM
-    initial_aoi_s: NonNegFloat = 0.0
+    initial_aoi_s: Annotated[float, Field(ge=0, le=1e7)] = 0.0
 
     @model_validator(mode="after")
     def _file_layout(self) -> Sensors:
@@ -118,18 +149,18 @@ class Fading(StrEnum):
 
 
 class Channel(_Model):
-    carrier_hz: PositiveFloat = 2e9
-    los_a: float = 9.61
-    los_b: float = 0.16
-    eta_los_db: float = 1.0
-    eta_nlos_db: float = 20.0
-    bandwidth_hz: PositiveFloat = 20e6
-    noise_psd_dbm_hz: float = -174.0
-    noise_figure_db: float = 7.0
+    carrier_hz: Annotated[float, Field(ge=1e3, le=1e12)] = 2e9
+    los_a: Annotated[float, Field(ge=0, le=1000)] = 9.61
+    los_b: Annotated[float, Field(ge=0, le=100)] = 0.16
+    eta_los_db: Decibels = 1.0
+    eta_nlos_db: Decibels = 20.0
+    bandwidth_hz: Annotated[float, Field(ge=1, le=1e12)] = 20e6
+    noise_psd_dbm_hz: Decibels = -174.0
+    noise_figure_db: Decibels = 7.0
     fading: Fading = Fading.RAYLEIGH
     tau_csi_s: NonNegFloat = 2e-3
     """Delay between the beacon reply (channel estimate) and the data."""
-    fade_margin_db: NonNegFloat = 3.0
+    fade_margin_db: Annotated[float, Field(ge=0, le=100)] = 3.0
     k1: PositiveFloat = 0.2
     k2: PositiveFloat = 3.0
     ber: Annotated[float, Field(gt=0, lt=1)] = 0.05
@@ -137,7 +168,7 @@ class Channel(_Model):
     slot_s: PositiveFloat = 0.1
     """Data slot of a frame; also the transmit time t_tx."""
     max_modulation: Annotated[int, Field(ge=1, le=10)] = 5
-    coverage_radius_m: PositiveFloat | None = 250.0
+    coverage_radius_m: Annotated[float, Field(gt=0, le=1e6)] | None = 250.0
     """Horizontal radio range of a UAV; null: the radio reaches the whole field."""
 
     @model_validator(mode="after")
@@ -148,15 +179,15 @@ class Channel(_Model):
 
 
 class Limits(_Model):
-    v_min_m_s: NonNegFloat = 0.0
-    v_max_m_s: PositiveFloat = 25.0
-    v_min_cruise_m_s: NonNegFloat = 5.0
+    v_min_m_s: Annotated[float, Field(ge=0, le=200)] = 0.0
+    v_max_m_s: Speed = 25.0
+    v_min_cruise_m_s: Annotated[float, Field(ge=0, le=200)] = 5.0
     """Lower end of the cruise band the learning envs' speed decisions use."""
-    v_up_max_m_s: PositiveFloat = 3.0
-    v_down_max_m_s: PositiveFloat = 1.5
-    a_max_m_s2: PositiveFloat = 5.0
-    tau_v_s: PositiveFloat = 0.3
-    kp_pos_per_s: PositiveFloat = 1.0
+    v_up_max_m_s: Speed = 3.0
+    v_down_max_m_s: Speed = 1.5
+    a_max_m_s2: Annotated[float, Field(gt=0, le=1000)] = 5.0
+    tau_v_s: Annotated[float, Field(gt=0, le=100)] = 0.3
+    kp_pos_per_s: Annotated[float, Field(gt=0, le=1000)] = 1.0
 
     @model_validator(mode="after")
     def _ordered(self) -> Limits:
@@ -194,7 +225,7 @@ class Trajectory(_Model):
     """Waypoints per UAV loop (lawnmower, circle)."""
     file: str | None = None
     """CSV of uav,north_m,east_m rows (kind: file); relative to the scenario file."""
-    acceptance_radius_m: PositiveFloat = 5.0
+    acceptance_radius_m: Annotated[float, Field(gt=0, le=AREA_MAX_M)] = 5.0
 
     @model_validator(mode="after")
     def _file_kind(self) -> Trajectory:
@@ -218,17 +249,25 @@ class StartLayout(StrEnum):
 
 class Fleet(_Model):
     count: Annotated[int, Field(ge=1, le=1000)] = 3
-    altitude_m: PositiveFloat = 120.0
+    altitude_m: Annotated[float, Field(gt=0, le=10_000)] = 120.0
     limits: Limits = Limits()
-    wind_sigma_m_sqrt_s: NonNegFloat = 0.5
-    gps_noise_m: NonNegFloat = 0.3
+    wind_sigma_m_sqrt_s: Annotated[float, Field(ge=0, le=100)] = 0.5
+    gps_noise_m: Annotated[float, Field(ge=0, le=1000)] = 0.3
     """SITL: standard deviation of the GPS_RAW_INT position noise (0 turns it off)."""
     battery_wh: PositiveFloat = 100.0
     propulsion: Propulsion = Propulsion()
     trajectory: Trajectory = Trajectory()
-    speed_levels_m_s: tuple[PositiveFloat, ...] = (5.0, 10.0, 15.0, 20.0, 25.0)
+    speed_levels_m_s: Annotated[tuple[Speed, ...], Field(min_length=1, max_length=100)] = (
+        5.0,
+        10.0,
+        15.0,
+        20.0,
+        25.0,
+    )
     start: StartLayout = StartLayout.GRID
-    start_positions_m: tuple[tuple[float, float], ...] | None = None
+    start_positions_m: Annotated[tuple[tuple[float, float], ...], Field(max_length=1000)] | None = (
+        None
+    )
     """(north_m, east_m) per UAV, for start: list."""
 
     @model_validator(mode="after")
@@ -252,33 +291,64 @@ class Fleet(_Model):
         return self
 
 
+PolicyName = Annotated[str, Field(min_length=1, max_length=4096)]
+
+
 class PolicyConfig(_Model):
-    default: str = "chsa"
+    default: PolicyName = "chsa"
     """A heuristic name (see `uasnet eval --help`) or a path to an exported policy."""
-    per_uav: dict[int, str] = Field(default_factory=dict)
+    per_uav: Annotated[
+        dict[Annotated[int, Field(ge=0, lt=1000)], PolicyName], Field(max_length=1000)
+    ] = Field(default_factory=dict)
     """Overrides by UAV index (0-based)."""
 
 
 class Network(_Model):
     bind_address: str = "127.0.0.1"
+    """An IPv4 address of this machine (0.0.0.0: every interface)."""
     api_base_port: Annotated[int, Field(ge=1024, le=65000)] = 14540
     gcs_port: Annotated[int, Field(ge=1024, le=65535)] = 14550
     signing_key_hex: str | None = None
     """64 hex characters: a MAVLink 2 signing key for every link (required off loopback)."""
 
+    @field_validator("bind_address")
+    @classmethod
+    def _ipv4(cls, value: str) -> str:
+        try:
+            ipaddress.IPv4Address(value)
+        except ValueError:
+            raise ValueError("expected an IPv4 address such as 127.0.0.1 or 0.0.0.0") from None
+        return value
+
+    @field_validator("signing_key_hex")
+    @classmethod
+    def _key(cls, value: str | None) -> str | None:
+        if value is not None and not re.fullmatch(r"[0-9A-Fa-f]{64}", value):
+            raise ValueError("expected 64 hexadecimal characters (a 32-byte key)")
+        return value
+
+    @model_validator(mode="after")
+    def _signed_off_loopback(self) -> Network:
+        if not ipaddress.IPv4Address(self.bind_address).is_loopback and not self.signing_key_hex:
+            raise ValueError(
+                f"bind_address {self.bind_address} is not loopback: MAVLink signing is "
+                "required there; set signing_key_hex to 64 hex characters"
+            )
+        return self
+
 
 class Run(_Model):
-    seed: int = 0
-    speedup: PositiveFloat = 1.0
-    output_dir: str = "results"
-    episodes: Annotated[int, Field(ge=1)] = 1
+    seed: Seed = 0
+    speedup: Annotated[float, Field(gt=0, le=10_000)] = 1.0
+    output_dir: Annotated[str, Field(min_length=1, max_length=4096)] = "results"
+    episodes: Annotated[int, Field(ge=1, le=1_000_000)] = 1
 
 
 class Scenario(_Model):
     """A complete run description (see docs/model.md for every constant)."""
 
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")]
-    description: str = ""
+    description: Annotated[str, Field(max_length=100_000)] = ""
     problem: Problem
     aoi_modulation: Annotated[int, Field(ge=1, le=10)] = 5
     """Fixed modulation of the AoI problem (MODEL.md section 8)."""
@@ -308,6 +378,28 @@ class Scenario(_Model):
                 f"aoi_modulation ({self.aoi_modulation}) exceeds channel.max_modulation "
                 f"({self.channel.max_modulation})"
             )
+        n_uav = self.fleet.count
+        if n_uav * self.sensors.count > MAX_UAV_SENSOR_PAIRS:
+            raise ValueError(
+                f"fleet.count x sensors.count = {n_uav} x {self.sensors.count}; at most "
+                f"{MAX_UAV_SENSOR_PAIRS} UAV-sensor pairs"
+            )
+        bad = [k for k in self.policy.per_uav if k >= n_uav]
+        if bad:
+            raise ValueError(
+                f"policy.per_uav names UAV {bad[0]}, but the fleet has UAVs 0..{n_uav - 1}"
+            )
+        net = self.network
+        for what, last in (
+            ("network.api_base_port", net.api_base_port + PX4_API_LOCAL_OFFSET + n_uav - 1),
+            ("network.gcs_port", net.gcs_port + PX4_GCS_LOCAL_OFFSET + n_uav - 1),
+        ):
+            if last > 65535:
+                raise ValueError(
+                    f"{what}: vehicle {n_uav - 1} would listen on UDP port {last} (the PX4 "
+                    f"layout: +{PX4_API_LOCAL_OFFSET if 'api' in what else PX4_GCS_LOCAL_OFFSET}"
+                    f" + k); ports end at 65535"
+                )
         if self.fleet.start_positions_m is not None:
             n, e = self.area.size_m
             for k, (pn, pe) in enumerate(self.fleet.start_positions_m):

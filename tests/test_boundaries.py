@@ -70,8 +70,8 @@ COMPANION_CLOSURE = {
     "policies.heuristics.packet_loss", "policies.runtime",
     "policies.runtime.features", "policies.runtime.loader", "policies.runtime.onnx_policy",
     "policies.runtime.protocol",
-    "scenarios", "scenarios.errors", "scenarios.loader", "scenarios.schema",
-    "sitl", "sitl.model", "sitl.model.arrays", "sitl.model.channel", "sitl.model.field",
+    "scenarios", "scenarios.errors", "scenarios.loader", "scenarios.point_files",
+    "scenarios.schema", "sitl", "sitl.model", "sitl.model.arrays", "sitl.model.channel",
     "sitl.model.geodesy", "sitl.model.guidance", "sitl.model.interface", "sitl.model.seeds",
     "sitl.model.trajectories", "sitl.model.vehicle",
 }  # fmt: skip
@@ -178,7 +178,8 @@ def test_scenario_check_loads_nothing_heavy() -> None:
     assert not heavy, f"`uasnet scenario check` loads {sorted(heavy)}"
     assert not {m for m in mods if m == "sitl" or m.startswith("sitl.")}, "it loads the SITL"
     assert ours(mods) <= {"scenarios", "scenarios.errors", "scenarios.loader",
-                          "scenarios.schema", "uasnet", "uasnet.cli", "uasnet.commands"} | {
+                          "scenarios.point_files", "scenarios.schema", "uasnet", "uasnet.cli",
+                          "uasnet.commands"} | {
         m for m in mods if m.startswith("uasnet.commands.")
     }  # fmt: skip
 
@@ -186,7 +187,7 @@ def test_scenario_check_loads_nothing_heavy() -> None:
 def test_building_the_parser_loads_none_of_the_work() -> None:
     mods = loaded_modules("from uasnet.cli import build_parser\nbuild_parser()")
     assert ours(mods) - {"scenarios", "scenarios.errors", "scenarios.loader",
-                         "scenarios.schema"} <= {
+                         "scenarios.point_files", "scenarios.schema"} <= {
         m for m in mods if m == "uasnet" or m.startswith(("uasnet.cli", "uasnet.commands"))
     }  # fmt: skip
 

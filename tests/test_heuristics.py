@@ -8,7 +8,7 @@ import pytest
 from policies.evaluate import run_episodes, summarise
 from policies.runtime.loader import load_policy, policy_names
 from policies.runtime.protocol import PolicyError
-from scenarios import Problem, load_scenario
+from scenarios import Problem, ScenarioError, load_scenario
 from sitl.model.interface import NO_SENSOR
 from sitl.model.world import World
 from tests.conftest import SCENARIO_DIR, SHIPPED
@@ -126,5 +126,5 @@ def test_per_uav_policies_from_the_scenario() -> None:
     assert np.array_equal(mixed.sensor[:, [0, 2]], chsa.sensor[:, [0, 2]])
     assert np.all(mixed.speed_m_s[:, [0, 2]] == min(sc.fleet.speed_levels_m_s))
     data["policy"] = {"default": "chsa", "per_uav": {7: "rsa"}}
-    with pytest.raises(PolicyError, match="UAV 7"):
-        scenario_policy(scenario_from_dict(data))
+    with pytest.raises(ScenarioError, match=r"policy\.per_uav names UAV 7"):
+        scenario_from_dict(data)  # refused with the scenario, before any policy loads

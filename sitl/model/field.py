@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import csv
-from pathlib import Path
-
 import numpy as np
 from numpy.typing import NDArray
 
-from scenarios.loader import ScenarioError, resolve_path
+from scenarios.point_files import sensor_file_positions
 from scenarios.schema import Layout, Scenario
 
 
@@ -45,31 +42,6 @@ def _clusters(
     return np.clip(pts, 0.0, size)
 
 
-def read_points_csv(path: Path, columns: int, what: str) -> NDArray[np.float64]:
-    """Rows of numbers (a header row of names is skipped); a clear error on anything else."""
-    try:
-        with path.open(newline="", encoding="utf-8") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read {what} ({exc.strerror})") from None
-    out: list[list[float]] = []
-    for lineno, row in enumerate(rows, start=1):
-        try:
-            vals = [float(x) for x in row[:columns]]
-        except ValueError:
-            if lineno == 1:
-                continue  # header
-            raise ScenarioError(
-                f"{path}: row {lineno}: expected {columns} numbers, got {row}"
-            ) from None
-        if len(vals) != columns:
-            raise ScenarioError(f"{path}: row {lineno}: expected {columns} numbers, got {row}")
-        out.append(vals)
-    if not out:
-        raise ScenarioError(f"{path}: no {what} rows")
-    return np.asarray(out, dtype=np.float64)
-
-
 def sensor_positions(scenario: Scenario) -> NDArray[np.float64]:
     """The scenario's sensor positions, shape (J, 2), inside the area."""
     s = scenario.sensors
@@ -84,18 +56,5 @@ def sensor_positions(scenario: Scenario) -> NDArray[np.float64]:
     elif s.layout is Layout.CLUSTERS:
         pts = _clusters(rng, s.count, size, s.clusters, s.cluster_sigma_m)
     else:
-        assert s.file is not None
-        path = resolve_path(scenario, s.file)
-        pts = read_points_csv(path, 2, "sensor positions")
-        if len(pts) != s.count:
-            raise ScenarioError(
-                f"{path}: sensors.count is {s.count} but the file lists {len(pts)} sensors"
-            )
-        bad = np.flatnonzero(np.any((pts < 0) | (pts > size), axis=1))
-        if bad.size:
-            k = int(bad[0])
-            raise ScenarioError(
-                f"{path}: sensor {k} at {tuple(pts[k])} lies outside the area "
-                f"[0, {size[0]}] x [0, {size[1]}] m"
-            )
+        pts = sensor_file_positions(scenario)
     return pts

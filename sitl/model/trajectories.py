@@ -11,9 +11,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from scenarios.loader import ScenarioError, resolve_path
+from scenarios.point_files import waypoint_file_loops
 from scenarios.schema import Scenario, TrajectoryKind
-from sitl.model.field import read_points_csv
 
 
 def _resample_loop(poly: NDArray[np.float64], n: int) -> NDArray[np.float64]:
@@ -77,33 +76,6 @@ def circles(n_uav: int, n_waypoints: int, size_m: tuple[float, float]) -> NDArra
     return np.stack(out)
 
 
-def from_file(scenario: Scenario) -> NDArray[np.float64]:
-    tr = scenario.fleet.trajectory
-    assert tr.file is not None
-    path = resolve_path(scenario, tr.file)
-    rows = read_points_csv(path, 3, "waypoints")
-    n_uav = scenario.fleet.count
-    loops = [rows[rows[:, 0] == k, 1:] for k in range(n_uav)]
-    counts = {len(lp) for lp in loops}
-    if 0 in counts or len(counts) != 1:
-        raise ScenarioError(
-            f"{path}: every UAV 0..{n_uav - 1} needs the same number (>= 2) of waypoints, "
-            f"got {[len(lp) for lp in loops]}"
-        )
-    if len(loops[0]) < 2:
-        raise ScenarioError(f"{path}: each UAV needs at least 2 waypoints")
-    size = np.asarray(scenario.area.size_m)
-    out = np.stack(loops)
-    bad = np.argwhere(np.any((out < 0) | (out > size), axis=-1))
-    if bad.size:
-        k, n = (int(x) for x in bad[0])
-        raise ScenarioError(
-            f"{path}: waypoint {n} of UAV {k} at {tuple(out[k, n])} lies outside the area "
-            f"[0, {size[0]}] x [0, {size[1]}] m"
-        )
-    return out
-
-
 def waypoints(scenario: Scenario) -> NDArray[np.float64] | None:
     """(I, N, 2) waypoint loops, or None when the fleet has no preconfigured trajectory."""
     tr = scenario.fleet.trajectory
@@ -114,5 +86,5 @@ def waypoints(scenario: Scenario) -> NDArray[np.float64] | None:
     if tr.kind is TrajectoryKind.CIRCLE:
         return circles(n_uav, tr.waypoints, size)
     if tr.kind is TrajectoryKind.FILE:
-        return from_file(scenario)
+        return waypoint_file_loops(scenario)
     return None
