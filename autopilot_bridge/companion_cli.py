@@ -16,6 +16,9 @@ from policies.runtime.loader import load_policy
 from scenarios.errors import UserError
 from scenarios.schema import Scenario
 
+PHASE_PREFIX = "uasnet companion: UAV "
+"""Each phase of the flight is one stdout line `PHASE_PREFIX K: PHASE` (runner.PHASE_*)."""
+
 
 def run_companion(scenario: Scenario, args: argparse.Namespace) -> int:
     if not 0 <= args.uav < scenario.fleet.count:
@@ -25,6 +28,11 @@ def run_companion(scenario: Scenario, args: argparse.Namespace) -> int:
     name = args.policy or scenario.policy.per_uav.get(args.uav, scenario.policy.default)
     policy = load_policy(name, scenario)
     speedup = args.speedup if args.speedup is not None else scenario.run.speedup
+
+    def report_phase(name: str) -> None:
+        sys.stdout.write(f"{PHASE_PREFIX}{args.uav}: {name}\n")
+        sys.stdout.flush()
+
     lockstep = args.lockstep is not None
     key = args.signing_key or scenario.network.signing_key_hex
     clock = (
@@ -41,7 +49,7 @@ def run_companion(scenario: Scenario, args: argparse.Namespace) -> int:
                 runner = CompanionRunner(
                     scenario, args.uav, vehicle, radio, policy, clock, DecisionLog(args.log),
                     RunnerOptions(land_at_end=not args.hold_at_end, lockstep=lockstep,
-                                  run_seed=args.seed),
+                                  run_seed=args.seed, phase_report=report_phase),
                 )  # fmt: skip
                 report = runner.run()
         finally:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -33,6 +34,8 @@ from sitl.model.trajectories import waypoints
 from sitl.model.vehicle import VehicleLimits
 
 LOCAL_POSITION_NED = 32  # MAVLink message id
+PHASE_CLIMBING = "taking off"
+PHASE_AT_ALTITUDE = "at altitude, in OFFBOARD"
 
 
 class RunnerError(BridgeError):
@@ -66,6 +69,8 @@ class RunnerOptions:
     from this UAV's stream of the run's first episode, `policy_stream(episode_seeds(seed,
     1)[0], uav)` (sitl.model.seeds), exactly what `uasnet eval --episodes 1 --seed S` draws
     for this UAV."""
+    phase_report: Callable[[str], None] | None = None
+    """Told each phase of the flight as it starts (PHASE_* lines), e.g. to print progress."""
     fresh_state: bool = True
     """Real time: when a frame's scan arrives, decide on the next LOCAL_POSITION_NED (at
     most 2 / position_hz later) rather than on the last one, so the decision and its
@@ -258,8 +263,13 @@ class CompanionRunner:
         self.report.link_losses += 1
 
     # ------------------------------------------------------------------- flow
+    def phase(self, name: str) -> None:
+        if self.opt.phase_report is not None:
+            self.opt.phase_report(name)
+
     def take_off(self) -> None:
         v = self.vehicle
+        self.phase(PHASE_CLIMBING)
         v.arm()
         v.takeoff(self.sc.fleet.altitude_m)
         alt = self.sc.fleet.altitude_m
@@ -271,6 +281,7 @@ class CompanionRunner:
         if not self.opt.lockstep:
             self.session.start_background()
         self.session.start()
+        self.phase(PHASE_AT_ALTITUDE)
 
     def wait_scan(self, frame: int) -> Any:
         # frame 0 starts once every vehicle of the fleet is airborne: wait as for a takeoff

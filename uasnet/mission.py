@@ -9,11 +9,14 @@ become the same metrics.json and plots as `uasnet eval`, plus the tlogs.
 
 from __future__ import annotations
 
+import ctypes
+import os
 import signal
 import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +24,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from autopilot_bridge.companion_cli import PHASE_PREFIX
+from autopilot_bridge.runner import PHASE_AT_ALTITUDE, PHASE_CLIMBING
 from policies.evaluate import SUM_FIELDS, EpisodeLog, summarise
 from scenarios.errors import UserError
 from scenarios.schema import Scenario
@@ -28,6 +33,7 @@ from sitl.model.field import sensor_positions
 from sitl.model.trajectories import waypoints
 
 CLI = [sys.executable, "-m", "uasnet"]
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 @dataclass(frozen=True)
@@ -63,10 +69,45 @@ class MissionOutcome:
     lockstep: bool = False
 
 
+def _die_with_parent(parent_pid: int) -> Callable[[], None]:
+    """In the child, before exec: SIGTERM when the mission's process dies, even by SIGKILL
+    (Linux's parent-death signal), so that no fleet or companion outlives its mission."""
+
+    def arm() -> None:
+        if sys.platform.startswith("linux"):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+            if os.getppid() != parent_pid:  # the parent died before prctl took effect
+                os._exit(1)
+
+    return arm
+
+
 def _spawn(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
     log.parent.mkdir(parents=True, exist_ok=True)
     with log.open("wb") as fh:
-        return subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        return subprocess.Popen(
+            cmd,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent(os.getpid()),
+        )
+
+
+def takeoff_status(companions: list[CompanionProcess]) -> str:
+    """What the fleet is doing before frame 0, from the companions' phase lines, e.g.
+    "taking off: 2/3 at altitude"."""
+    up = climbing = 0
+    for c in companions:
+        text = _tail(c.log_path, 20)
+        if f"{PHASE_PREFIX}{c.uav}: {PHASE_AT_ALTITUDE}" in text:
+            up += 1
+        elif f"{PHASE_PREFIX}{c.uav}: {PHASE_CLIMBING}" in text:
+            climbing += 1
+    if not up and not climbing:
+        return "connecting to the vehicles"
+    return f"taking off: {up}/{len(companions)} at altitude"
 
 
 def _tail(path: Path, n: int = 6) -> str:
@@ -192,6 +233,11 @@ def fly_mission(
                             pass
                 done = max(_count_lines(c.decisions_path) for c in companions)
                 bar.update(max(0, done - bar.n))
+                if progress:
+                    status = takeoff_status(companions) if done == 0 else ""
+                    title = f"mission {scenario.name}" + (f" ({status})" if status else "")
+                    if title != bar.desc:
+                        bar.set_description_str(title)
                 if fleet.poll() is not None:
                     raise UserError(f"the SITL fleet stopped mid-mission:\n{_tail(fleet_log)}")
                 if time.monotonic() > deadline:
