@@ -87,7 +87,7 @@ def problem_copy(scenario_path: str, problem: str, folder: Path) -> str:
 
 def policy_problem(policy: str) -> str | None:
     """The problem a heuristic solves (None for a policy file: the scenario's)."""
-    from policies.runtime.loader import policy_names
+    from policies.runtime.catalogue import policy_names
     from scenarios.schema import Problem
 
     for problem in Problem:

@@ -67,7 +67,7 @@ COMPANION_CLOSURE = {
     "mavproto", "mavproto.px4_modes", "mavproto.radio_dialect", "mavproto.signing",
     "mavproto.udp",
     "policies", "policies.heuristics", "policies.heuristics.aoi",
-    "policies.heuristics.packet_loss", "policies.runtime",
+    "policies.heuristics.packet_loss", "policies.runtime", "policies.runtime.catalogue",
     "policies.runtime.features", "policies.runtime.loader", "policies.runtime.onnx_policy",
     "policies.runtime.protocol",
     "scenarios", "scenarios.errors", "scenarios.loader", "scenarios.point_files",
@@ -179,7 +179,8 @@ def test_scenario_check_loads_nothing_heavy() -> None:
     assert not {m for m in mods if m == "sitl" or m.startswith("sitl.")}, "it loads the SITL"
     assert ours(mods) <= {"scenarios", "scenarios.errors", "scenarios.loader",
                           "scenarios.point_files", "scenarios.schema", "uasnet", "uasnet.cli",
-                          "uasnet.commands"} | {
+                          "uasnet.commands", "policies", "policies.runtime",
+                          "policies.runtime.catalogue"} | {
         m for m in mods if m.startswith("uasnet.commands.")
     }  # fmt: skip
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from policies.evaluate import run_episodes, summarise
-from policies.runtime.loader import load_policy, policy_names
+from policies.runtime.catalogue import policy_names
+from policies.runtime.loader import load_policy
 from policies.runtime.protocol import PolicyError
 from scenarios import Problem, ScenarioError, load_scenario
 from sitl.model.interface import NO_SENSOR

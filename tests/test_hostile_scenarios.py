@@ -214,3 +214,31 @@ def test_the_probes_findings_are_clean_errors(tmp_path: Path, text: str, expecte
     target.write_text(text)
     assert assert_clean(target) == 2
     assert expected in check(target)[1]
+
+
+@pytest.mark.parametrize(
+    ("policy", "expected"),
+    [
+        ("default: lqcaa", "policy.default: unknown policy 'lqcaa'"),
+        ("default: lqca", "policy.default: policy 'lqca' solves the packet_loss problem"),
+        ("default: gone.onnx", "policy.default: policy file gone.onnx not found"),
+        ("per_uav: {1: rsa}", "policy.per_uav[1]: policy 'rsa' solves the packet_loss"),
+    ],
+)
+def test_a_policy_that_would_not_load_fails_the_check(
+    tmp_path: Path, policy: str, expected: str
+) -> None:
+    target = tmp_path / "s.yaml"
+    target.write_text(f"name: h\nproblem: aoi\npolicy:\n  default: rstd\n  {policy}\n"
+                      .replace("default: rstd\n  default:", "default:"))  # fmt: skip
+    code, err = check(target)
+    assert code == 2 and expected in err, err
+
+
+def test_the_catalogue_names_exactly_the_loaders_policies() -> None:
+    from policies.runtime.catalogue import HEURISTICS
+    from policies.runtime.loader import FACTORIES
+
+    assert set(HEURISTICS) == set(FACTORIES)
+    for name, problem in HEURISTICS.items():
+        assert FACTORIES[name].problem is problem

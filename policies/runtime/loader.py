@@ -9,25 +9,25 @@ from dataclasses import fields
 import numpy as np
 
 from policies.heuristics import aoi, packet_loss
-from policies.runtime.onnx_policy import OnnxPolicy, is_policy_file
+from policies.runtime.catalogue import HEURISTICS, is_policy_file, policy_names
+from policies.runtime.onnx_policy import OnnxPolicy
 from policies.runtime.protocol import Policy, PolicyError, PolicyFactory
 from scenarios.schema import Problem, Scenario
 from sitl.model.interface import Action, Observation
 
+FACTORIES: dict[str, PolicyFactory] = {
+    "rsa": packet_loss.RandomSA,
+    "chsa": packet_loss.ChannelSA,
+    "lqca": packet_loss.LargestQueueChannelAware,
+    "rstd": aoi.RandomScheduleTrajectory,
+    "max_aoi": aoi.MaxAoIPursuit,
+    "max_aoi_hover": aoi.MaxAoIHover,
+}
+"""The heuristics by name (their problems: policies.runtime.catalogue.HEURISTICS)."""
+
 
 def _registry() -> dict[str, tuple[Problem, PolicyFactory]]:
-    return {
-        "rsa": (Problem.PACKET_LOSS, packet_loss.RandomSA),
-        "chsa": (Problem.PACKET_LOSS, packet_loss.ChannelSA),
-        "lqca": (Problem.PACKET_LOSS, packet_loss.LargestQueueChannelAware),
-        "rstd": (Problem.AOI, aoi.RandomScheduleTrajectory),
-        "max_aoi": (Problem.AOI, aoi.MaxAoIPursuit),
-        "max_aoi_hover": (Problem.AOI, aoi.MaxAoIHover),
-    }
-
-
-def policy_names(problem: Problem | None = None) -> list[str]:
-    return [n for n, (p, _) in _registry().items() if problem is None or p is problem]
+    return {name: (HEURISTICS[name], factory) for name, factory in FACTORIES.items()}
 
 
 def load_policy(name: str, scenario: Scenario) -> Policy:

@@ -43,11 +43,6 @@ OUTPUTS = {
 }
 
 
-def is_policy_file(name: str) -> bool:
-    """A policy argument that names a file rather than a heuristic."""
-    return name.lower().endswith(".onnx") or "/" in name or Path(name).is_file()
-
-
 class OnnxPolicy:
     """A policy from an exported ONNX file (format above), for one scenario."""
 
