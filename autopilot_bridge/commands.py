@@ -75,8 +75,8 @@ class CommandRequest:
     ) -> CommandRequest:
         if len(params) > 7:
             raise ValueError(f"{command_name(command)}: at most 7 parameters, got {len(params)}")
-        p = tuple(float(v) for v in params) + (0.0,) * (7 - len(params))
-        return cls(command, p, target_system, target_component)  # type: ignore[arg-type]
+        p1, p2, p3, p4, p5, p6, p7 = (*(float(v) for v in params), *(0.0,) * (7 - len(params)))
+        return cls(command, (p1, p2, p3, p4, p5, p6, p7), target_system, target_component)
 
     @classmethod
     def int_(

@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
-from typing import Protocol
+from typing import Any, Protocol, TypedDict
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
@@ -33,7 +33,29 @@ from mavproto.signing import (
     sign_outgoing,
 )
 
-Message = mavlink.MAVLink_message
+
+class Message(Protocol):
+    """A decoded pymavlink message (`MAVLink_message` of the common dialect or of the radio's).
+
+    pymavlink ships no type information, so this names what the bridge calls on one; its
+    fields (`msg.custom_mode`, `msg.x`, ...) differ per message type and read as Any.
+    """
+
+    def get_type(self) -> str: ...
+
+    def get_msgId(self) -> int: ...
+
+    def get_srcSystem(self) -> int: ...
+
+    def get_srcComponent(self) -> int: ...
+
+    def get_msgbuf(self) -> bytearray: ...
+
+    def pack(self, mav: Any, force_mavlink1: bool = False) -> bytes: ...
+
+    def __getattr__(self, name: str) -> Any: ...
+
+
 ONBOARD_COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 DEFAULT_LINK_TIMEOUT_S = 3.0  # as MAVSDK: a system is gone after 3 s without heartbeat
 DEFAULT_HEARTBEAT_PERIOD_S = 1.0
@@ -142,6 +164,19 @@ class LinkStats:
     send_errors: int = 0
 
 
+class ConnectionOptions(TypedDict, total=False):
+    """The keyword arguments of `Connection` (as `Vehicle.connect` passes them on)."""
+
+    source_system: int
+    source_component: int
+    target_system: int | None
+    signing_key: bytes | str | None
+    clock: Clock | None
+    wall: Callable[[], float]
+    heartbeat_period_s: float
+    link_timeout_s: float
+
+
 class Connection:
     """One MAVLink 2 link to one vehicle, seen from the companion computer.
 
@@ -220,8 +255,10 @@ class Connection:
     def local_port(self) -> int | None:
         """The UDP port we are bound to (useful with udpin://...:0), None for serial."""
         sock = getattr(self._transport, "port", None)
+        if sock is None:
+            return None
         try:
-            return int(sock.getsockname()[1])  # type: ignore[union-attr]
+            return int(sock.getsockname()[1])
         except (AttributeError, OSError):
             return None
 
@@ -365,8 +402,8 @@ class Connection:
                 self.send(m)
             self._handlers = [h for h in self._handlers if not h.done]
             if self.watchdog.check(now):
-                for fn in self._link_lost_callbacks:
-                    fn(now)
+                for on_lost in self._link_lost_callbacks:
+                    on_lost(now)
             self._cond.notify_all()
             return len(msgs)
 

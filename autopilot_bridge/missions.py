@@ -154,6 +154,9 @@ class _Transfer:
     def _start(self, now: float) -> list[Message]:
         raise NotImplementedError
 
+    def on_message(self, msg: Message, now: float) -> list[Message]:
+        raise NotImplementedError
+
     def _send(self, msg: Message, now: float, timeout_s: float, waiting_for: str) -> list[Message]:
         self._last = msg
         self._deadline = now + timeout_s

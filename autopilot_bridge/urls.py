@@ -93,17 +93,16 @@ def parse_url(url: str) -> LinkAddress:
     if scheme == "udp":
         scheme = "udpin"
     if scheme in ("udpin", "udpout"):
+        kind: Kind = "udpin" if scheme == "udpin" else "udpout"
         host, colon, port = rest.rpartition(":")
         if not colon:
             raise UrlError(f"{url!r}: missing :PORT (expected {_EXAMPLES})")
         if "/" in port or "/" in host:
             raise UrlError(f"{url!r}: unexpected path in a UDP URL")
-        if scheme == "udpout" and host in ("", "0.0.0.0"):
+        if kind == "udpout" and host in ("", "0.0.0.0"):
             raise UrlError(f"{url!r}: udpout needs the vehicle's address, e.g. 127.0.0.1")
         return LinkAddress(
-            scheme,  # type: ignore[arg-type]
-            host=_host(host, url),
-            port=_port(port, url, allow_zero=scheme == "udpin"),
+            kind, host=_host(host, url), port=_port(port, url, allow_zero=kind == "udpin")
         )
     if scheme == "serial":
         if not rest.startswith("/"):

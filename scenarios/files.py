@@ -31,7 +31,7 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         raise
 
 
-def atomic_write(target: str | Path, write: Callable[[IO[str]], None]) -> None:
+def atomic_write(target: str | Path, write: Callable[[IO[str]], object]) -> None:
     with atomic_path(target) as tmp, tmp.open("w", encoding="utf-8") as fh:
         write(fh)
         fh.flush()

@@ -4,6 +4,7 @@ so that an episode's decisions do not depend on which other episodes share its b
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,7 +23,7 @@ class BatchRng:
             np.random.default_rng(np.random.SeedSequence([int(s), POLICY_STREAM])) for s in seq
         ]
 
-    def _draw(self, shape: tuple[int, ...], fn: str, *args: float) -> NDArray:
+    def _draw(self, shape: tuple[int, ...], fn: str, *args: float) -> NDArray[Any]:
         if len(self.gens) > 1 and shape and shape[0] == len(self.gens):
             return np.stack([getattr(g, fn)(*args, size=shape[1:]) for g in self.gens])
         return getattr(self.gens[0], fn)(*args, size=shape)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -336,7 +337,7 @@ class World:
         self.time_s = self.frame * self.dt
         self.begin_frame()
 
-    def _transmit(self, sensor: IntArray, phi: IntArray) -> dict[str, NDArray]:
+    def _transmit(self, sensor: IntArray, phi: IntArray) -> dict[str, NDArray[Any]]:
         B, I = self.batch, self.n_uav
         t = self.time_s
         bi = np.broadcast_to(np.arange(B)[:, None], (B, I))
