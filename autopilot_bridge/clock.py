@@ -12,7 +12,7 @@ from __future__ import annotations
 import select
 import time
 from collections.abc import Callable
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 
 class Clock(Protocol):
@@ -25,6 +25,15 @@ class Clock(Protocol):
     def wait(self, seconds: float, fileno: int | None = None) -> None:
         """Wait up to `seconds`; may return early once `fileno` is readable."""
         ...
+
+
+@runtime_checkable
+class HookedClock(Clock, Protocol):
+    """A clock that runs hooks inside `wait`: `before_wait` ones before it yields,
+    `after_wake` ones once woken (autopilot_bridge.lockstep.LockstepClock)."""
+
+    before_wait: list[Callable[[], None]]
+    after_wake: list[Callable[[], None]]
 
 
 class MonotonicClock:

@@ -16,13 +16,15 @@ from collections.abc import Sequence
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
+from sitl.model.arrays import FloatArray
+
 Vec3 = tuple[float, float, float]
 _H_POS = np.hstack([np.eye(3), np.zeros((3, 3))])
 _H_VEL = np.hstack([np.zeros((3, 3)), np.eye(3)])
 MAX_PREDICT_STEP_S = 1.0
 
 
-def _sigmas(sigma: float | Sequence[float]) -> np.ndarray:
+def _sigmas(sigma: float | Sequence[float]) -> FloatArray:
     s = np.broadcast_to(np.asarray(sigma, dtype=float), (3,)).copy()
     if not np.all(np.isfinite(s)) or np.any(s <= 0):
         raise ValueError(f"measurement sigma must be finite and > 0, got {sigma}")
@@ -46,7 +48,7 @@ class PositionVelocityFilter:
     def initialised(self) -> bool:
         return self.time_s is not None
 
-    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def _transition(self, dt: float) -> tuple[FloatArray, FloatArray]:
         f = np.eye(6)
         f[0:3, 3:6] = np.eye(3) * dt
         q = self.accel_sigma**2
@@ -69,7 +71,7 @@ class PositionVelocityFilter:
             remaining -= dt
         self.time_s = t
 
-    def _initialise(self, t: float, pos: np.ndarray, sig: np.ndarray) -> None:
+    def _initialise(self, t: float, pos: FloatArray, sig: FloatArray) -> None:
         self.kf.x = np.concatenate([pos, np.zeros(3)]).reshape(6, 1)
         self.kf.P = np.diag(np.concatenate([sig**2, np.full(3, self.initial_velocity_sigma**2)]))
         self.time_s = t

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from enum import Enum
+from typing import TypedDict
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -100,6 +101,14 @@ class OffboardState(Enum):
     FAILSAFE = "failsafe"  # the vehicle left OFFBOARD on its own
     LINK_LOST = "link lost"  # no vehicle heartbeat for the link timeout
     STOPPED = "stopped"
+
+
+class OffboardOptions(TypedDict, total=False):
+    """The keyword arguments of `OffboardSession` that `Vehicle.offboard` passes on."""
+
+    warmup_s: float
+    start_timeout_s: float
+    on_event: Callable[[OffboardState, str], None] | None
 
 
 class OffboardSession:

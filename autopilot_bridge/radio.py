@@ -12,22 +12,22 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from autopilot_bridge.clock import Clock, MonotonicClock
 from autopilot_bridge.errors import ConnectionFailed, UrlError
 from autopilot_bridge.urls import parse_url
-from mavproto.radio_dialect import load_dialect
+from mavproto.radio_dialect import SENSOR_NONE, load_dialect
 from mavproto.udp import bind_udp
-from sitl.model.arrays import FloatArray
+from sitl.model.arrays import BoolArray, FloatArray
+from sitl.model.interface import NO_SENSOR, Action
 
-Message = Any
+if TYPE_CHECKING:
+    from autopilot_bridge.connection import Message
+
 COMPANION_COMPID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
-NO_SENSOR = -1  # the interface's "schedule nobody" (policies.runtime.NO_SENSOR)
-SENSOR_NONE = 65535  # the same on the wire (mavproto.radio_dialect.SENSOR_NONE)
 OUTCOME_NAMES = ("idle", "success", "faded", "no_energy", "collided", "out_of_range")
 SUCCESS = 1
 MAX_INBOX = 64
@@ -54,7 +54,7 @@ class ScanReport:
     time_s: float
     channel_gain_db: FloatArray
     """(J,) measured gain of the sensors that answered; -inf elsewhere."""
-    in_range: NDArray[np.bool_]
+    in_range: BoolArray
     mean_gain_db: FloatArray
     aoi_s: FloatArray
     mean_field_velocity_ne_m_s: FloatArray
@@ -104,8 +104,8 @@ class BeaconArgs:
     velocity_ne_m_s: tuple[float, float] = (0.0, 0.0)
 
     @staticmethod
-    def from_action(action: Any) -> BeaconArgs:
-        """From one UAV's policies.runtime.Action (leading shape ())."""
+    def from_action(action: Action) -> BeaconArgs:
+        """From one UAV's Action (leading shape ())."""
         v = np.asarray(action.velocity_ne_m_s, dtype=np.float64).reshape(2)
         return BeaconArgs(
             int(action.sensor), int(action.modulation), float(action.speed_m_s),

@@ -16,18 +16,22 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 import numpy as np
 
-from autopilot_bridge.clock import Clock
+from autopilot_bridge.clock import Clock, HookedClock, ScaledClock
 from autopilot_bridge.errors import BridgeError, LinkLost
 from autopilot_bridge.knowledge import Knowledge
-from autopilot_bridge.offboard import OffboardState
+from autopilot_bridge.offboard import OffboardSession, OffboardState
 from autopilot_bridge.radio import BeaconArgs, RadioClient, ScanReport, Survey
 from autopilot_bridge.vehicle import Vehicle
+from policies.runtime.protocol import Policy
+from scenarios.schema import Scenario
+from sitl.model.arrays import FloatArray
 from sitl.model.geodesy import geodetic_to_ned
 from sitl.model.guidance import follow_waypoints, geofence
+from sitl.model.interface import Action
 from sitl.model.trajectories import waypoints
 from sitl.model.vehicle import VehicleLimits
 
@@ -96,7 +100,7 @@ class DecisionLog:
         assert self.path is not None
         return self.path.with_name(self.path.name + ".partial")
 
-    def write(self, record: dict[str, Any]) -> None:
+    def write(self, record: dict[str, object]) -> None:
         if self._fh is not None:
             self._fh.write(json.dumps(record, allow_nan=True) + "\n")
             self._fh.flush()
@@ -108,7 +112,7 @@ class DecisionLog:
             os.replace(self.partial, self.path)
 
 
-def check_survey(survey: Survey, scenario: Any, uav: int) -> None:
+def check_survey(survey: Survey, scenario: Scenario, uav: int) -> None:
     """The radio and the companion must run the same scenario; name what differs."""
     wrong = []
     if len(survey.sensor_ne_m) != scenario.sensors.count:
@@ -131,11 +135,11 @@ class CompanionRunner:
 
     def __init__(
         self,
-        scenario: Any,
+        scenario: Scenario,
         uav: int,
         vehicle: Vehicle,
         radio: RadioClient,
-        policy: Any,
+        policy: Policy,
         clock: Clock,
         log: DecisionLog | None = None,
         options: RunnerOptions | None = None,
@@ -155,19 +159,19 @@ class CompanionRunner:
         self.loop = None if loops is None else loops[uav]
         n_wp = 0 if self.loop is None else len(self.loop)
         self.wp_index = np.asarray(1 % n_wp if n_wp else -1, dtype=np.int64)
-        self.action: Any = None
-        self.session: Any = None
+        self.action: Action | None = None
+        self.session: OffboardSession | None = None
         self.report = RunReport()
         self.control_hz = scenario.time.physics_hz if self.opt.lockstep else self.opt.control_hz
         self._motion_time: float | None = None
         if self.opt.lockstep:
-            if not (hasattr(clock, "after_wake") and hasattr(clock, "before_wait")):
+            if not isinstance(clock, HookedClock):
                 raise RunnerError("lockstep needs the LockstepClock (autopilot_bridge.lockstep)")
             clock.after_wake.append(self._read_telemetry)
             clock.before_wait.append(self._control_step)
 
     # ------------------------------------------------------------------ state
-    def own_state(self) -> tuple[np.ndarray, np.ndarray]:
+    def own_state(self) -> tuple[FloatArray, FloatArray]:
         """Position in the area's NED frame and velocity: LOCAL_POSITION_NED placed in the
         area frame through HOME_POSITION (home's geodetic position minus its local one), or
         GLOBAL_POSITION_INT about the area's home before both are known."""
@@ -184,8 +188,9 @@ class CompanionRunner:
             raise RunnerError("no LOCAL_POSITION_NED or GLOBAL_POSITION_INT from the vehicle yet")
         return np.asarray(geodetic_to_ned(st.lat_deg, st.lon_deg, st.alt_amsl_m, area_home)), vel
 
-    def motion_command(self, pos: np.ndarray) -> tuple[float, float, float]:
-        """The velocity setpoint for the current decision, by the world model's laws."""
+    def motion_command(self, position_ned_m: FloatArray) -> tuple[float, float, float]:
+        """The velocity setpoint (m/s, NED) for the current decision, by the world model's laws."""
+        pos = position_ned_m
 
         lim = self.limits
         if self.action is None:
@@ -203,19 +208,24 @@ class CompanionRunner:
         vz = min(max(vz, -lim.v_up_max_m_s), lim.v_down_max_m_s)
         return float(cmd[0]), float(cmd[1]), float(vz)
 
+    def _offboard(self) -> OffboardSession:
+        if self.session is None:
+            raise RunnerError(f"UAV {self.uav}: no offboard session (take_off first)")
+        return self.session
+
     def refresh(self) -> None:
         """Recompute the motion command; raises OffboardError if the vehicle left OFFBOARD
         (a pilot or a failsafe took over) and handles a lost link (`recover`)."""
         self._send_motion()
         try:
-            self.session.check()
+            self._offboard().check()
         except LinkLost:
             self.recover()
 
     def _send_motion(self) -> None:
         pos, _ = self.own_state()
         self._motion_time = self.clock.now()
-        self.session.set_velocity(*self.motion_command(pos))
+        self._offboard().set_velocity(*self.motion_command(pos))
 
     def _read_telemetry(self) -> None:
         """Lockstep, after every wake-up: take in what the vehicle sent."""
@@ -235,7 +245,7 @@ class CompanionRunner:
         back still in OFFBOARD (PX4 resumes when the setpoints return within COM_FAIL_ACT_T)
         carry on; if its failsafe took over, switch back to OFFBOARD; if it does not come back
         within link_recovery_s, give up (its failsafe returns and lands it)."""
-        s = self.session
+        s = self._offboard()
         back = self.vehicle.wait_until(
             lambda: s.state is not OffboardState.LINK_LOST, self.opt.link_recovery_s
         )
@@ -257,13 +267,13 @@ class CompanionRunner:
         if not v.wait_until(lambda: (v.state.relative_alt_m or 0.0) > alt - 1.5,
                             self.opt.takeoff_timeout_s):  # fmt: skip
             raise RunnerError(f"UAV {self.uav} did not reach {alt:g} m after takeoff")
-        self.session = v.offboard(rate_hz=self.opt.rate_hz)
-        self.session.set_velocity(0.0, 0.0, 0.0)
+        session = self.session = v.offboard(rate_hz=self.opt.rate_hz)
+        session.set_velocity(0.0, 0.0, 0.0)
         if not self.opt.lockstep:
-            self.session.start_background()
-        self.session.start()
+            session.start_background()
+        session.start()
 
-    def wait_scan(self, frame: int) -> Any:
+    def wait_scan(self, frame: int) -> ScanReport:
         # frame 0 starts once every vehicle of the fleet is airborne: wait as for a takeoff
         limit = self.opt.takeoff_timeout_s if frame == 0 else self.opt.frame_timeout_s
         if self.opt.lockstep:  # the motion runs in the clock's hooks meanwhile
@@ -378,8 +388,6 @@ class CompanionRunner:
 
 
 def speedup_clock(speedup: float) -> Clock:
-    from autopilot_bridge.clock import ScaledClock
-
     if not math.isfinite(speedup) or speedup <= 0:
         raise RunnerError(f"speed-up must be a positive number, got {speedup}")
     return ScaledClock(speedup)

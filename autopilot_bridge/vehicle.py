@@ -11,15 +11,16 @@ with Vehicle.connect("udpin://0.0.0.0:14540") as v:
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Callable
+from typing import Unpack
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot_bridge.commands import CommandClient, CommandOutcome
-from autopilot_bridge.connection import Connection
+from autopilot_bridge.connection import Connection, ConnectionOptions
 from autopilot_bridge.errors import CommandError, CommandTimeout
 from autopilot_bridge.missions import MissionClient, MissionTimeouts
-from autopilot_bridge.offboard import OffboardSession
+from autopilot_bridge.offboard import OffboardOptions, OffboardSession
 from autopilot_bridge.params import read_param
 from autopilot_bridge.setpoints import PositionBounds, VelocityLimits, read_velocity_limits
 from autopilot_bridge.telemetry import TelemetryTracker, VehicleState
@@ -50,7 +51,7 @@ class Vehicle:
         timeout_s: float = 10.0,
         *,
         request_home: bool = True,
-        **connection_options: Any,
+        **connection_options: Unpack[ConnectionOptions],
     ) -> Vehicle:
         """Open the link, wait for the autopilot's heartbeat (VehicleNotFound after timeout_s)."""
         conn = Connection(url, **connection_options)
@@ -135,7 +136,10 @@ class Vehicle:
 
     # ------------------------------------------------------------- offboard
     def offboard(
-        self, rate_hz: float = 20.0, bounds: PositionBounds | None = None, **options: Any
+        self,
+        rate_hz: float = 20.0,
+        bounds: PositionBounds | None = None,
+        **options: Unpack[OffboardOptions],
     ) -> OffboardSession:
         return OffboardSession(
             self.conn,
@@ -147,7 +151,7 @@ class Vehicle:
         )
 
     # -------------------------------------------------------------- waiting
-    def wait_until(self, condition: Any, timeout_s: float) -> bool:
+    def wait_until(self, condition: Callable[[], bool], timeout_s: float) -> bool:
         return self.conn.spin_until(condition, timeout_s)
 
     def close(self) -> None:
