@@ -162,23 +162,29 @@ class OffboardSession:
         self.conn.remove_link_lost_callback(self._link_lost)
 
     def set_velocity(
-        self, north: float, east: float, down: float, yaw: float | None = None
+        self, north_m_s: float, east_m_s: float, down_m_s: float, yaw_rad: float | None = None
     ) -> LocalSetpoint:
-        """Fly at this NED velocity (m/s), clamped to the vehicle's limits."""
-        return self.set_setpoint(velocity_setpoint(north, east, down, yaw, limits=self.limits))
+        """Fly at this NED velocity, clamped to the vehicle's limits (yaw None: leave the
+        heading)."""
+        sp = velocity_setpoint(north_m_s, east_m_s, down_m_s, yaw_rad, limits=self.limits)
+        return self.set_setpoint(sp)
 
     def set_velocity_toward(
-        self, direction: tuple[float, float, float], cruise_speed: float, yaw: float | None = None
+        self,
+        direction: tuple[float, float, float],
+        cruise_speed_m_s: float,
+        yaw_rad: float | None = None,
     ) -> LocalSetpoint:
-        return self.set_setpoint(
-            velocity_toward(direction, cruise_speed, limits=self.limits, yaw=yaw)
-        )
+        """Fly along `direction` (NED, any length; zero: stop) at the cruise speed."""
+        sp = velocity_toward(direction, cruise_speed_m_s, limits=self.limits, yaw_rad=yaw_rad)
+        return self.set_setpoint(sp)
 
     def set_position(
-        self, north: float, east: float, down: float, yaw: float | None = None
+        self, north_m: float, east_m: float, down_m: float, yaw_rad: float | None = None
     ) -> LocalSetpoint:
-        """Fly to this local NED waypoint (m), clamped into the session's bounds."""
-        return self.set_setpoint(position_setpoint(north, east, down, yaw, bounds=self.bounds))
+        """Fly to this local NED waypoint, clamped into the session's bounds."""
+        sp = position_setpoint(north_m, east_m, down_m, yaw_rad, bounds=self.bounds)
+        return self.set_setpoint(sp)
 
     # ------------------------------------------------------------- watchdog
     def _event(self, state: OffboardState, reason: str) -> None:

@@ -75,21 +75,21 @@ def _finite(name: str, value: float) -> float:
     return v
 
 
-def wrap_pi(angle: float) -> float:
-    """Angle in [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+def wrap_pi(angle_rad: float) -> float:
+    """The angle in [-pi, pi)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
 class VelocityLimits:
-    """The vehicle's velocity limits (m/s): horizontal speed, climb rate, descent rate."""
+    """The vehicle's velocity limits: horizontal speed, climb rate, descent rate."""
 
-    xy_max: float
-    up_max: float
-    down_max: float
+    xy_max_m_s: float
+    up_max_m_s: float
+    down_max_m_s: float
 
     def __post_init__(self) -> None:
-        for name in ("xy_max", "up_max", "down_max"):
+        for name in ("xy_max_m_s", "up_max_m_s", "down_max_m_s"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise SetpointError(f"velocity limit {name} must be finite and > 0, got {v!r}")
@@ -97,14 +97,14 @@ class VelocityLimits:
 
 @dataclass(frozen=True)
 class PositionBounds:
-    """Where waypoints may go, in the local NED frame (m); altitudes are -z."""
+    """Where waypoints may go, (low, high) in the local NED frame; altitudes are -down."""
 
-    north: tuple[float, float] = (-math.inf, math.inf)
-    east: tuple[float, float] = (-math.inf, math.inf)
-    altitude: tuple[float, float] = (0.0, math.inf)
+    north_m: tuple[float, float] = (-math.inf, math.inf)
+    east_m: tuple[float, float] = (-math.inf, math.inf)
+    altitude_m: tuple[float, float] = (0.0, math.inf)
 
     def __post_init__(self) -> None:
-        for name in ("north", "east", "altitude"):
+        for name in ("north_m", "east_m", "altitude_m"):
             lo, hi = getattr(self, name)
             if math.isnan(lo) or math.isnan(hi) or lo > hi:
                 raise SetpointError(f"position bounds {name} must be (low, high), got {(lo, hi)}")
@@ -116,9 +116,9 @@ class LocalSetpoint:
 
     frame: int
     type_mask: int
-    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    yaw: float = 0.0
+    position_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    velocity_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_rad: float = 0.0
     clamped: bool = False
 
     @property
@@ -126,8 +126,8 @@ class LocalSetpoint:
         return not self.type_mask & IGNORE_VX
 
     def message(self, target_system: int, target_component: int, time_boot_ms: int = 0) -> Message:
-        x, y, z = self.position
-        vx, vy, vz = self.velocity
+        x, y, z = self.position_ned_m
+        vx, vy, vz = self.velocity_ned_m_s
         return mavlink.MAVLink_set_position_target_local_ned_message(
             time_boot_ms & 0xFFFFFFFF,
             target_system,
@@ -143,108 +143,110 @@ class LocalSetpoint:
             0.0,
             0.0,
             0.0,
-            self.yaw,
+            self.yaw_rad,
             0.0,
         )
 
 
 def clamp_velocity(
-    north: float, east: float, down: float, limits: VelocityLimits
+    north_m_s: float, east_m_s: float, down_m_s: float, limits: VelocityLimits
 ) -> tuple[tuple[float, float, float], bool]:
-    """Horizontal speed scaled down to xy_max (direction kept), down clamped to [-up, down]."""
-    h = math.hypot(north, east)
+    """Horizontal speed scaled down to xy_max_m_s (direction kept), down clamped to
+    [-up_max_m_s, down_max_m_s]; and whether anything was clamped."""
+    h = math.hypot(north_m_s, east_m_s)
     clamped = False
-    if h > limits.xy_max:
-        s = limits.xy_max / h
-        north, east = north * s, east * s
+    if h > limits.xy_max_m_s:
+        s = limits.xy_max_m_s / h
+        north_m_s, east_m_s = north_m_s * s, east_m_s * s
         clamped = True
-    if down < -limits.up_max:
-        down, clamped = -limits.up_max, True
-    elif down > limits.down_max:
-        down, clamped = limits.down_max, True
-    return (north, east, down), clamped
+    if down_m_s < -limits.up_max_m_s:
+        down_m_s, clamped = -limits.up_max_m_s, True
+    elif down_m_s > limits.down_max_m_s:
+        down_m_s, clamped = limits.down_max_m_s, True
+    return (north_m_s, east_m_s, down_m_s), clamped
 
 
 def velocity_setpoint(
-    north: float,
-    east: float,
-    down: float,
-    yaw: float | None = None,
+    north_m_s: float,
+    east_m_s: float,
+    down_m_s: float,
+    yaw_rad: float | None = None,
     *,
     limits: VelocityLimits,
     frame: int = mavlink.MAV_FRAME_LOCAL_NED,
 ) -> LocalSetpoint:
-    """A velocity (m/s, NED; yaw rad or None to leave it) as a checked, clamped setpoint."""
+    """A NED velocity (yaw None: leave the heading) as a checked, clamped setpoint."""
     if frame not in VELOCITY_FRAMES:
         raise SetpointError(
             f"velocity setpoints in {frame_name(frame)} are not supported: use "
             f"{' or '.join(frame_name(f) for f in sorted(VELOCITY_FRAMES))}"
         )
     v = (
-        _finite("velocity north", north),
-        _finite("velocity east", east),
-        _finite("velocity down", down),
+        _finite("velocity north", north_m_s),
+        _finite("velocity east", east_m_s),
+        _finite("velocity down", down_m_s),
     )
     vel, clamped = clamp_velocity(*v, limits)
-    if yaw is None:
-        return LocalSetpoint(frame, VELOCITY_MASK, velocity=vel, clamped=clamped)
+    if yaw_rad is None:
+        return LocalSetpoint(frame, VELOCITY_MASK, velocity_ned_m_s=vel, clamped=clamped)
+    yaw = wrap_pi(_finite("yaw", yaw_rad))
     return LocalSetpoint(
-        frame, VELOCITY_YAW_MASK, velocity=vel, yaw=wrap_pi(_finite("yaw", yaw)), clamped=clamped
+        frame, VELOCITY_YAW_MASK, velocity_ned_m_s=vel, yaw_rad=yaw, clamped=clamped
     )
 
 
 def velocity_toward(
     direction: tuple[float, float, float],
-    cruise_speed: float,
+    cruise_speed_m_s: float,
     *,
     limits: VelocityLimits,
-    yaw: float | None = None,
+    yaw_rad: float | None = None,
 ) -> LocalSetpoint:
-    """Fly along `direction` (NED, any length; zero: stop) at `cruise_speed` m/s."""
+    """Fly along `direction` (NED, any length; zero: stop) at the cruise speed."""
     d = tuple(_finite(f"direction {a}", c) for a, c in zip("NED", direction, strict=True))
-    speed = _finite("cruise speed", cruise_speed)
+    speed = _finite("cruise speed", cruise_speed_m_s)
     if speed < 0:
         raise SetpointError(f"cruise speed must be >= 0, got {speed}")
     norm = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
     if norm < _EPS or speed == 0.0:
-        return velocity_setpoint(0.0, 0.0, 0.0, yaw, limits=limits)
+        return velocity_setpoint(0.0, 0.0, 0.0, yaw_rad, limits=limits)
     s = speed / norm
-    return velocity_setpoint(d[0] * s, d[1] * s, d[2] * s, yaw, limits=limits)
+    return velocity_setpoint(d[0] * s, d[1] * s, d[2] * s, yaw_rad, limits=limits)
 
 
 def position_setpoint(
-    north: float,
-    east: float,
-    down: float,
-    yaw: float | None = None,
+    north_m: float,
+    east_m: float,
+    down_m: float,
+    yaw_rad: float | None = None,
     *,
     bounds: PositionBounds | None = None,
     frame: int = mavlink.MAV_FRAME_LOCAL_NED,
 ) -> LocalSetpoint:
-    """A waypoint (m, local NED) as a checked setpoint, clamped into `bounds` if given."""
+    """A local NED waypoint as a checked setpoint, clamped into `bounds` if given."""
     if frame not in POSITION_FRAMES:
         raise SetpointError(
             f"position setpoints in {frame_name(frame)} are not supported: use "
             f"{' or '.join(frame_name(f) for f in sorted(POSITION_FRAMES))}"
         )
     p = [
-        _finite("position north", north),
-        _finite("position east", east),
-        _finite("position down", down),
+        _finite("position north", north_m),
+        _finite("position east", east_m),
+        _finite("position down", down_m),
     ]
     clamped = False
     if bounds is not None:
-        lo_hi = (bounds.north, bounds.east, (-bounds.altitude[1], -bounds.altitude[0]))
+        down_m_range = (-bounds.altitude_m[1], -bounds.altitude_m[0])
+        lo_hi = (bounds.north_m, bounds.east_m, down_m_range)
         for i, (lo, hi) in enumerate(lo_hi):
             c = min(max(p[i], lo), hi)
             clamped |= c != p[i]
             p[i] = c
     pos = (p[0], p[1], p[2])
-    if yaw is None:
-        return LocalSetpoint(frame, POSITION_MASK, position=pos, clamped=clamped)
-    return LocalSetpoint(
-        frame, POSITION_YAW_MASK, position=pos, yaw=wrap_pi(_finite("yaw", yaw)), clamped=clamped
-    )
+    if yaw_rad is None:
+        return LocalSetpoint(frame, POSITION_MASK, position_ned_m=pos, clamped=clamped)
+    yaw = wrap_pi(_finite("yaw", yaw_rad))
+    return LocalSetpoint(frame, POSITION_YAW_MASK, position_ned_m=pos, yaw_rad=yaw, clamped=clamped)
 
 
 def validate_setpoint(sp: LocalSetpoint, limits: VelocityLimits | None = None) -> LocalSetpoint:
@@ -256,21 +258,23 @@ def validate_setpoint(sp: LocalSetpoint, limits: VelocityLimits | None = None) -
         raise SetpointError(f"type_mask {sp.type_mask} cannot be sent in {frame_name(sp.frame)}")
     used: list[tuple[str, float]] = []
     if sp.is_velocity:
-        used += list(zip(("vx", "vy", "vz"), sp.velocity, strict=True))
+        used += list(zip(("vx", "vy", "vz"), sp.velocity_ned_m_s, strict=True))
     else:
-        used += list(zip(("x", "y", "z"), sp.position, strict=True))
+        used += list(zip(("x", "y", "z"), sp.position_ned_m, strict=True))
     if not sp.type_mask & IGNORE_YAW:
-        used.append(("yaw", sp.yaw))
+        used.append(("yaw", sp.yaw_rad))
     for name, v in used:
         _finite(name, v)
     if sp.is_velocity and limits is not None:
-        vx, vy, vz = sp.velocity
+        vx, vy, vz = sp.velocity_ned_m_s
         if (
-            math.hypot(vx, vy) > limits.xy_max * (1 + 1e-9) + _EPS
-            or vz < -limits.up_max - _EPS
-            or vz > limits.down_max + _EPS
+            math.hypot(vx, vy) > limits.xy_max_m_s * (1 + 1e-9) + _EPS
+            or vz < -limits.up_max_m_s - _EPS
+            or vz > limits.down_max_m_s + _EPS
         ):
-            raise SetpointError(f"velocity {sp.velocity} exceeds the vehicle's limits {limits}")
+            raise SetpointError(
+                f"velocity {sp.velocity_ned_m_s} exceeds the vehicle's limits {limits}"
+            )
     return sp
 
 

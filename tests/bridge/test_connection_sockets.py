@@ -63,7 +63,7 @@ def test_udpin_connect_finds_the_vehicle(sim: LockstepSim) -> None:
 def test_udpout_to_the_vehicle_port(sim: LockstepSim) -> None:
     v = sim.connect(sim.vehicle_url)
     assert v.conn.target_system == 1
-    assert v.velocity_limits().xy_max == sim.fleet.limits.v_max_m_s
+    assert v.velocity_limits().xy_max_m_s == sim.fleet.limits.v_max_m_s
 
 
 def test_no_vehicle_is_a_clear_error_not_a_hang() -> None:

@@ -25,7 +25,7 @@ from autopilot_bridge.setpoints import (
 )
 
 pytestmark = pytest.mark.timeout(60)
-LIM = VelocityLimits(xy_max=12.0, up_max=3.0, down_max=1.5)
+LIM = VelocityLimits(xy_max_m_s=12.0, up_max_m_s=3.0, down_max_m_s=1.5)
 
 
 def test_masks_match_px4_and_mavsdk_values() -> None:
@@ -34,7 +34,7 @@ def test_masks_match_px4_and_mavsdk_values() -> None:
 
 
 def test_velocity_message_fields() -> None:
-    sp = velocity_setpoint(2.0, -1.0, 0.5, yaw=math.radians(90), limits=LIM)
+    sp = velocity_setpoint(2.0, -1.0, 0.5, yaw_rad=math.radians(90), limits=LIM)
     m = sp.message(1, 1, 1234)
     assert m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
     assert m.coordinate_frame == mavlink.MAV_FRAME_LOCAL_NED and m.type_mask == 2503
@@ -48,19 +48,19 @@ def test_velocity_message_fields() -> None:
 def test_position_message_fields() -> None:
     m = position_setpoint(20.0, -15.0, -12.0).message(1, 1)
     assert m.type_mask == 3576 and (m.x, m.y, m.z) == (20.0, -15.0, -12.0)
-    assert position_setpoint(0, 0, -5, yaw=0.3).type_mask == 2552
+    assert position_setpoint(0, 0, -5, yaw_rad=0.3).type_mask == 2552
 
 
 def test_horizontal_clamp_keeps_direction() -> None:
     sp = velocity_setpoint(30.0, 40.0, 0.0, limits=LIM)
-    assert sp.clamped and math.hypot(*sp.velocity[:2]) == pytest.approx(12.0)
-    assert sp.velocity[0] / sp.velocity[1] == pytest.approx(0.75)
+    assert sp.clamped and math.hypot(*sp.velocity_ned_m_s[:2]) == pytest.approx(12.0)
+    assert sp.velocity_ned_m_s[0] / sp.velocity_ned_m_s[1] == pytest.approx(0.75)
 
 
 def test_vertical_clamps_use_climb_and_descent_limits() -> None:
-    assert velocity_setpoint(0, 0, -10.0, limits=LIM).velocity[2] == -3.0  # up
-    assert velocity_setpoint(0, 0, 10.0, limits=LIM).velocity[2] == 1.5  # down
-    assert velocity_setpoint(-1000.0, 0, 0, limits=LIM).velocity[0] == -12.0  # PX4 #27611
+    assert velocity_setpoint(0, 0, -10.0, limits=LIM).velocity_ned_m_s[2] == -3.0  # up
+    assert velocity_setpoint(0, 0, 10.0, limits=LIM).velocity_ned_m_s[2] == 1.5  # down
+    assert velocity_setpoint(-1000.0, 0, 0, limits=LIM).velocity_ned_m_s[0] == -12.0  # PX4 #27611
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
@@ -68,7 +68,7 @@ def test_non_finite_velocity_is_refused(bad: float) -> None:
     with pytest.raises(SetpointError, match=r"velocity east is .*non-finite"):
         velocity_setpoint(1.0, bad, 0.0, limits=LIM)
     with pytest.raises(SetpointError, match="yaw"):
-        velocity_setpoint(1.0, 0.0, 0.0, yaw=bad, limits=LIM)
+        velocity_setpoint(1.0, 0.0, 0.0, yaw_rad=bad, limits=LIM)
     with pytest.raises(SetpointError, match="position down"):
         position_setpoint(1.0, 0.0, bad)
 
@@ -88,18 +88,18 @@ def test_validate_catches_hand_made_setpoints() -> None:
     with pytest.raises(SetpointError, match="cannot be sent in"):
         validate_setpoint(LocalSetpoint(mavlink.MAV_FRAME_GLOBAL, VELOCITY_MASK))
     with pytest.raises(SetpointError, match="non-finite"):
-        validate_setpoint(LocalSetpoint(1, VELOCITY_MASK, velocity=(math.nan, 0, 0)))
+        validate_setpoint(LocalSetpoint(1, VELOCITY_MASK, velocity_ned_m_s=(math.nan, 0, 0)))
     with pytest.raises(SetpointError, match="exceeds"):
-        validate_setpoint(LocalSetpoint(1, VELOCITY_MASK, velocity=(13.0, 0, 0)), LIM)
+        validate_setpoint(LocalSetpoint(1, VELOCITY_MASK, velocity_ned_m_s=(13.0, 0, 0)), LIM)
     # fields the mask ignores may be anything
-    validate_setpoint(LocalSetpoint(1, VELOCITY_MASK, position=(math.nan,) * 3), LIM)
+    validate_setpoint(LocalSetpoint(1, VELOCITY_MASK, position_ned_m=(math.nan,) * 3), LIM)
 
 
 def test_velocity_toward_at_cruise_speed() -> None:
     sp = velocity_toward((3.0, 4.0, 0.0), 5.0, limits=LIM)
-    assert sp.velocity == pytest.approx((3.0, 4.0, 0.0))
-    assert velocity_toward((0, 0, 0), 5.0, limits=LIM).velocity == (0.0, 0.0, 0.0)
-    assert math.hypot(*velocity_toward((1, 1, 0), 50.0, limits=LIM).velocity[:2]) == (
+    assert sp.velocity_ned_m_s == pytest.approx((3.0, 4.0, 0.0))
+    assert velocity_toward((0, 0, 0), 5.0, limits=LIM).velocity_ned_m_s == (0.0, 0.0, 0.0)
+    assert math.hypot(*velocity_toward((1, 1, 0), 50.0, limits=LIM).velocity_ned_m_s[:2]) == (
         pytest.approx(12.0)
     )
     with pytest.raises(SetpointError, match="cruise speed"):
@@ -107,16 +107,16 @@ def test_velocity_toward_at_cruise_speed() -> None:
 
 
 def test_position_bounds_clamp() -> None:
-    b = PositionBounds(north=(0, 100), east=(-50, 50), altitude=(5, 40))
+    b = PositionBounds(north_m=(0, 100), east_m=(-50, 50), altitude_m=(5, 40))
     sp = position_setpoint(150.0, -80.0, -100.0, bounds=b)
-    assert sp.position == (100.0, -50.0, -40.0) and sp.clamped
-    assert position_setpoint(10, 10, -1, bounds=b).position[2] == -5.0
+    assert sp.position_ned_m == (100.0, -50.0, -40.0) and sp.clamped
+    assert position_setpoint(10, 10, -1, bounds=b).position_ned_m[2] == -5.0
 
 
 def test_bad_limits_are_refused() -> None:
-    with pytest.raises(SetpointError, match="xy_max"):
+    with pytest.raises(SetpointError, match="xy_max_m_s"):
         VelocityLimits(math.nan, 1, 1)
-    with pytest.raises(SetpointError, match="down_max"):
+    with pytest.raises(SetpointError, match="down_max_m_s"):
         VelocityLimits(1, 1, 0)
 
 

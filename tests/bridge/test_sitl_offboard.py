@@ -58,7 +58,7 @@ def test_position_session_reaches_the_waypoint(sim: LockstepSim) -> None:
     v = sim.connect()
     sim.fly(v, 10.0)
     s = v.offboard()
-    s.set_position(20.0, -15.0, -12.0, yaw=math.radians(45))
+    s.set_position(20.0, -15.0, -12.0, yaw_rad=math.radians(45))
     s.start()
     assert v.wait_until(lambda: math.dist(sim.truth_local(), (20.0, -15.0, -12.0)) < 0.3, 40)
     s.hold()
@@ -69,7 +69,7 @@ def test_excessive_velocity_is_clamped_before_sending(sim: LockstepSim) -> None:
     sim.fly(v, 10.0)
     s = v.offboard()
     sp = s.set_velocity(-1000.0, 0.0, 50.0)  # PX4 #27611-style input
-    assert sp.clamped and sp.velocity == (-25.0, 0.0, 1.5)
+    assert sp.clamped and sp.velocity_ned_m_s == (-25.0, 0.0, 1.5)
     s.set_velocity(-30.0, 0.0, 0.0)
     s.start()
     v.conn.spin_for(8.0)

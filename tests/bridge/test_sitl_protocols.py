@@ -110,7 +110,7 @@ def test_offboard_switch_in_progress_is_followed_to_the_end(sim: LockstepSim) ->
 def test_read_parameters_and_limits(sim: LockstepSim) -> None:
     v = sim.connect()
     lim = v.velocity_limits()
-    assert (lim.xy_max, lim.up_max, lim.down_max) == (25.0, 3.0, 1.5)
+    assert (lim.xy_max_m_s, lim.up_max_m_s, lim.down_max_m_s) == (25.0, 3.0, 1.5)
     assert v.read_param("COM_OBL_RC_ACT") == 3.0  # INT32, bytewise
     t0 = sim.fleet.t
     with pytest.raises(ParameterError, match="NO_SUCH_PARAM of system 1: no PARAM_VALUE"):
