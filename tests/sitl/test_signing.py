@@ -90,9 +90,7 @@ def test_signing_required_off_loopback() -> None:
 
 
 def test_bad_key_in_scenario_is_a_clear_error() -> None:
-    from scenarios import scenario_from_dict
-    from sitl.fleet import FleetConfig, FleetError
+    from scenarios import ScenarioError, scenario_from_dict
 
-    sc = scenario_from_dict({"name": "k", "problem": "aoi", "network": {"signing_key_hex": "abc"}})
-    with pytest.raises(FleetError, match="64 hex"):
-        FleetConfig.from_scenario(sc)
+    with pytest.raises(ScenarioError, match="signing_key_hex: expected 64 hexadecimal"):
+        scenario_from_dict({"name": "k", "problem": "aoi", "network": {"signing_key_hex": "abc"}})
