@@ -37,18 +37,18 @@ def measure(n: int, seconds: float) -> dict:
         fleet.run_for(15.0)
         airborne = sum(ap.in_air for ap in fleet.autopilots)
         sent0 = sum(link.stats.sent for ep in fleet.endpoints for link in ep.links)
-        t0 = fleet.t
-        clock = ScaledClock(1.0, start_s=fleet.t)
+        t0 = fleet.time_s
+        clock = ScaledClock(1.0, start_s=fleet.time_s)
         w0, c0 = time.monotonic(), time.process_time()
         fleet.run_realtime(clock, lambda: time.monotonic() - w0 >= seconds)
         wall, cpu = time.monotonic() - w0, time.process_time() - c0
         sent = sum(link.stats.sent for ep in fleet.endpoints for link in ep.links) - sent0
-        ratio = (fleet.t - t0) / wall
+        ratio = (fleet.time_s - t0) / wall
         return {
             "vehicles": n,
             "airborne": airborne,
             "wall_s": round(wall, 3),
-            "sim_s": round(fleet.t - t0, 3),
+            "sim_s": round(fleet.time_s - t0, 3),
             "realtime_ratio": round(ratio, 4),
             "cpu_fraction": round(cpu / wall, 3),
             "late_ticks": fleet.stats.late_ticks,

@@ -38,14 +38,14 @@ def make(physics_hz: float) -> tuple[Fleet, list]:
 def free_running(physics_hz: float, seconds: float) -> dict:
     fleet, held = make(physics_hz)
     try:
-        t0, w0 = fleet.t, time.perf_counter()
+        t0, w0 = fleet.time_s, time.perf_counter()
         while time.perf_counter() - w0 < seconds:
             fleet.run_for(1.0)
         wall = time.perf_counter() - w0
         return {
             "physics_hz": physics_hz,
-            "ticks_per_s": round((fleet.t - t0) * physics_hz / wall),
-            "max_speedup": round((fleet.t - t0) / wall, 1),
+            "ticks_per_s": round((fleet.time_s - t0) * physics_hz / wall),
+            "max_speedup": round((fleet.time_s - t0) / wall, 1),
         }
     finally:
         fleet.close()
@@ -56,16 +56,16 @@ def free_running(physics_hz: float, seconds: float) -> dict:
 def realtime(physics_hz: float, speedup: float, seconds: float) -> dict:
     fleet, held = make(physics_hz)
     try:
-        fleet.t = 0.0
+        fleet.time_s = 0.0
         clock = ScaledClock(speedup)
         w0 = time.monotonic()
         fleet.run_realtime(clock, lambda: time.monotonic() - w0 >= seconds)
         wall = time.monotonic() - w0
-        ratio = fleet.t / (wall * speedup)
+        ratio = fleet.time_s / (wall * speedup)
         return {
             "physics_hz": physics_hz,
             "speedup": speedup,
-            "achieved": round(fleet.t / wall, 1),
+            "achieved": round(fleet.time_s / wall, 1),
             "ratio": round(ratio, 4),
             "keeps_up": ratio >= 0.98,
         }

@@ -60,4 +60,4 @@ def fault_command(fleet: Fleet, args: list[str]) -> str:
         fleet.set_link_fault(k, loss=value, links=links)
     else:
         fleet.set_link_fault(k, blackout_s=-math.inf, loss=0.0, links=links)
-    return f"ok {fleet.t!r}"
+    return f"ok {fleet.time_s!r}"

@@ -146,18 +146,18 @@ class Fleet:
                 f"a MAVLink fleet has 1 to {MAX_VEHICLES} vehicles (system ids 1+k, 255 is the "
                 f"GCS's), got {self.n}"
             )
-        self.dt = 1.0 / scenario.time.physics_hz
-        self.wind_sigma = scenario.fleet.wind_sigma_m_sqrt_s
-        self.t = 0.0
+        self.physics_step_s = 1.0 / scenario.time.physics_hz
+        self.wind_sigma_m_sqrt_s = scenario.fleet.wind_sigma_m_sqrt_s
+        self.time_s = 0.0
         self.stats = FleetStats()
         self._rng = np.random.default_rng([cfg.seed, 0x5171])
         start = self._start_positions(scenario)
-        self.pos = np.zeros((self.n, 3))
-        self.pos[:, :2] = start
-        self.vel = np.zeros((self.n, 3))
+        self.position_ned_m = np.zeros((self.n, 3))
+        self.position_ned_m[:, :2] = start
+        self.velocity_ned_m_s = np.zeros((self.n, 3))
         self.energy_wh = np.full(self.n, scenario.fleet.battery_wh)
         self.power_w = np.zeros(self.n)
-        self._power_every = max(1, round(0.1 / self.dt))
+        self._power_every = max(1, round(0.1 / self.physics_step_s))
         self._armed_count = 0
         self.tlogs: list[TlogWriter] = []
         self.endpoints: list[VehicleEndpoint] = []
@@ -275,7 +275,7 @@ class Fleet:
         now, both directions, and/or a datagram loss probability (sitl.mavlink.link)."""
         if not 0 <= k < self.n:
             raise FleetError(f"vehicle index {k} is not in 0..{self.n - 1}")
-        until = None if blackout_s is None else self.t + float(blackout_s)
+        until = None if blackout_s is None else self.time_s + float(blackout_s)
         for i, link in enumerate(self.endpoints[k].links):
             if link.name in links:  # one loss stream per link
                 link.fault(until, loss, None if seed is None else [seed, i])
@@ -289,7 +289,7 @@ class Fleet:
     def poll(self) -> int:
         n = 0
         for ep in self.endpoints:
-            n += ep.poll(self.t)
+            n += ep.poll(self.time_s)
         self.stats.messages_in += n
         if self.radio is not None:
             n += self.radio.poll()
@@ -308,7 +308,7 @@ class Fleet:
         flying = np.array([ap.in_air for ap in aps], dtype=bool)
         armed = np.array([ap.armed for ap in aps], dtype=bool)
         noise = None
-        if self.wind_sigma > 0:
+        if self.wind_sigma_m_sqrt_s > 0:
             noise = self._rng.standard_normal((self.n, 3)) * flying[:, None]
         if self.n <= SCALAR_FLEET_MAX:
             pos, vel = self._kinematics_scalar(controls, noise)
@@ -320,7 +320,7 @@ class Fleet:
             vel[below, 2] = np.minimum(vel[below, 2], 0.0)
         parked = ~armed & ~flying
         if parked.any():
-            pos[parked] = self.pos[parked]
+            pos[parked] = self.position_ned_m[parked]
             vel[parked] = 0.0
         if self.stats.ticks % self._power_every == 0 or armed.sum() != self._armed_count:
             # the propulsion power changes slowly: evaluate it at ~10 Hz, integrate every tick
@@ -329,13 +329,15 @@ class Fleet:
                 armed, propulsion_power_w(speed, self.scenario.fleet.propulsion), 0.0
             )
             self._armed_count = int(armed.sum())
-        self.energy_wh = np.maximum(self.energy_wh - self.power_w * self.dt / 3600.0, 0.0)
-        self.pos, self.vel = pos, vel
-        self.t += self.dt
+        self.energy_wh = np.maximum(
+            self.energy_wh - self.power_w * self.physics_step_s / 3600.0, 0.0
+        )
+        self.position_ned_m, self.velocity_ned_m_s = pos, vel
+        self.time_s += self.physics_step_s
         self.stats.ticks += 1
         pl, vl = pos.tolist(), vel.tolist()
         el, pw = self.energy_wh.tolist(), self.power_w.tolist()
-        t, dt = self.t, self.dt
+        t, dt = self.time_s, self.physics_step_s
         for k, ap in enumerate(aps):
             ap.observe(t, tuple(pl[k]), tuple(vl[k]), el[k], pw[k], dt)  # type: ignore[arg-type]
         for ep in self.endpoints:
@@ -353,15 +355,23 @@ class Fleet:
         ctrl = np.array(controls, dtype=np.float64).reshape(self.n, 12)
         mask, target, ff = ctrl[:, 0:3], ctrl[:, 3:6], ctrl[:, 6:9]
         lim = self.limits
-        aimed = np.where(mask > 0.0, target, self.pos)
-        v_cmd = position_command(self.pos, aimed, lim, ff)
+        aimed = np.where(mask > 0.0, target, self.position_ned_m)
+        v_cmd = position_command(self.position_ned_m, aimed, lim, ff)
         hcap = ctrl[:, 9]
         h = np.hypot(v_cmd[:, 0], v_cmd[:, 1])
         scale = np.where(h > hcap, hcap / np.maximum(h, 1e-12), 1.0)
         v_cmd[:, 0] *= scale
         v_cmd[:, 1] *= scale
         v_cmd[:, 2] = np.clip(v_cmd[:, 2], -ctrl[:, 10], ctrl[:, 11])
-        return integrate(self.pos, self.vel, v_cmd, self.dt, lim, self.wind_sigma, noise)
+        return integrate(
+            self.position_ned_m,
+            self.velocity_ned_m_s,
+            v_cmd,
+            self.physics_step_s,
+            lim,
+            self.wind_sigma_m_sqrt_s,
+            noise,
+        )
 
     def _kinematics_scalar(
         self, controls: list[tuple[float, ...]], noise: np.ndarray | None
@@ -370,7 +380,7 @@ class Fleet:
         equations, without numpy's per-call overhead, for small fleets."""
         lim = self.limits
         kp = lim.kp_pos_per_s
-        pl, vl = self.pos.tolist(), self.vel.tolist()
+        pl, vl = self.position_ned_m.tolist(), self.velocity_ned_m_s.tolist()
         nl = noise.tolist() if noise is not None else None
         pos_out, vel_out = [], []
         for k, c in enumerate(controls):
@@ -386,9 +396,9 @@ class Fleet:
                 (p[0], p[1], p[2]),
                 (vl[k][0], vl[k][1], vl[k][2]),
                 (cmd[0], cmd[1], cmd[2]),
-                self.dt,
+                self.physics_step_s,
                 lim,
-                self.wind_sigma,
+                self.wind_sigma_m_sqrt_s,
                 None if nl is None else (nl[k][0], nl[k][1], nl[k][2]),
             )
             pos_out.append(p2)
@@ -407,7 +417,7 @@ class Fleet:
             if self.config.strict:
                 raise
             ap.mode = Px4Mode.AUTO_LOITER
-            ap.hold = ap.pos
+            ap.hold_ned_m = ap.position_ned_m
             ap.text(f"Internal error ({type(exc).__name__}): holding", 2)
             ap.control = ap.safe_hold_control()
             return ap.control
@@ -420,14 +430,14 @@ class Fleet:
         time that happens run_for waits up to radio_wait_s wall seconds for the beacons
         (`await_radio`) and returns early if the frame is still held (`fleet.held`; the
         default 0 returns at once). Without a radio it never returns early."""
-        t0 = self.t
-        steps, done = max(1, round(sim_s / self.dt)), 0
+        t0 = self.time_s
+        steps, done = max(1, round(sim_s / self.physics_step_s)), 0
         while done < steps:
             if self.tick():
                 done += 1
             elif not self.await_radio(radio_wait_s):
                 break
-        return self.t - t0
+        return self.time_s - t0
 
     def await_radio(self, timeout_s: float) -> bool:
         """Lockstep: answer the vehicles and radios (time does not move) until the held radio
@@ -465,7 +475,8 @@ class Fleet:
         """Tick at physics_hz on `clock`, answering packets as they arrive, until should_stop().
 
         `on_tick(fleet)` runs after every physics step (a mission driver can hand the vehicle
-        state, `fleet.pos` / `fleet.vel` in the area's NED frame, to the world model there).
+        state, `fleet.position_ned_m` / `fleet.velocity_ned_m_s` in the area's NED frame, to
+        the world model there).
         A hosted radio must be a real-time one (`FleetRadioConfig(lockstep=False)`): its
         sockets are in the same selector, it is ticked every physics step.
         """
@@ -483,13 +494,13 @@ class Fleet:
                 sel.register(sock, selectors.EVENT_READ, None)
         try:
             while not should_stop():
-                due = self.t + self.dt
+                due = self.time_s + self.physics_step_s
                 delay = clock.wall_delay_until(due)
                 if delay > 0:
                     self._poll_ready(sel.select(timeout=min(delay, max_wait_s)))
                     continue
                 lag = clock.now() - due
-                if lag > self.dt:
+                if lag > self.physics_step_s:
                     self.stats.late_ticks += 1
                     self.stats.max_lag_s = max(self.stats.max_lag_s, lag)
                 if lag > MAX_CATCH_UP_S and hasattr(clock, "slip"):
@@ -497,7 +508,7 @@ class Fleet:
                     self.stats.slipped_s += lag
                     lag = 0.0
                 # behind by several steps (high speed-up): catch up in a burst, polling once
-                burst = min(MAX_BURST, 1 + int(lag / self.dt)) if lag > 0 else 1
+                burst = min(MAX_BURST, 1 + int(lag / self.physics_step_s)) if lag > 0 else 1
                 self._poll_ready(sel.select(timeout=0))  # one syscall, not a recv per link
                 for _ in range(burst):
                     self.tick(poll=False)
@@ -515,7 +526,7 @@ class Fleet:
             if key.data is None:
                 radio = True
             else:
-                self.stats.messages_in += key.data.poll(self.t)
+                self.stats.messages_in += key.data.poll(self.time_s)
         if radio and self.radio is not None:
             self.radio.poll()
 

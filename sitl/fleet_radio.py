@@ -2,8 +2,9 @@
 
 `Fleet(scenario, config, radio=FleetRadioConfig(...))` opens one `RadioEndpoint`
 (sitl/radio/, docs/radio.md) over the fleet's ground truth: its provider hands the
-radio copies of `fleet.pos` / `fleet.vel` (area-frame NED), its clock is the fleet's
-simulated time, and the fleet polls its sockets and ticks it every physics step.
+radio copies of `fleet.position_ned_m` / `fleet.velocity_ned_m_s` (area-frame NED), its
+clock is the fleet's simulated time, and the fleet polls its sockets and ticks it every
+physics step.
 
 Episode start (`FleetRadioConfig.start`): `"airborne"` (default) starts it after the first
 physics step at which every vehicle is in the air within `altitude_tolerance_m` of the
@@ -100,7 +101,7 @@ class FleetRadio:
     def __init__(self, fleet: Fleet, config: FleetRadioConfig) -> None:
         self.fleet = fleet
         self.config = config
-        self.clock = FleetTime(lambda: fleet.t, fleet.dt)
+        self.clock = FleetTime(lambda: fleet.time_s, fleet.physics_step_s)
         self.endpoint = RadioEndpoint(
             fleet.scenario,
             self.provider,
@@ -123,7 +124,7 @@ class FleetRadio:
     # ------------------------------------------------------------- public
     def provider(self) -> tuple[FloatArray, FloatArray]:
         """The fleet's ground truth (area-frame NED), copied."""
-        return self.fleet.pos.copy(), self.fleet.vel.copy()
+        return self.fleet.position_ned_m.copy(), self.fleet.velocity_ned_m_s.copy()
 
     @property
     def seed(self) -> int:
@@ -161,7 +162,7 @@ class FleetRadio:
         if self.started:
             raise RuntimeError("the radio episode has already started")
         self.started = True
-        self.start_time_s = self.fleet.t
+        self.start_time_s = self.fleet.time_s
         self.endpoint.start_episode(self.seed if seed is None else int(seed))
         self.clock.running()
 
@@ -180,8 +181,8 @@ class FleetRadio:
             self._offboard_since = None
             return False
         if self._offboard_since is None:
-            self._offboard_since = self.fleet.t
-        return self.fleet.t - self._offboard_since >= OFFBOARD_SETTLE_S
+            self._offboard_since = self.fleet.time_s
+        return self.fleet.time_s - self._offboard_since >= OFFBOARD_SETTLE_S
 
     def airborne(self) -> bool:
         """Every vehicle in the air at (nearly) the mission altitude (vehicles whose companion
@@ -190,7 +191,7 @@ class FleetRadio:
         present = self._present()
         if not present or not all(self.fleet.autopilots[k].in_air for k in present):
             return False
-        return bool(np.all(-self.fleet.pos[present, 2] >= alt))
+        return bool(np.all(-self.fleet.position_ned_m[present, 2] >= alt))
 
     def poll(self) -> int:
         return self.endpoint.poll()

@@ -142,7 +142,7 @@ class LockstepHub:
         if not parts:
             return "error empty command"
         cmd, args = parts[0], parts[1:]
-        t = self.fleet.t
+        t = self.fleet.time_s
         if cmd == "time" and not args:
             return f"ok {t!r}"
         if cmd == "quit" and not args:
@@ -193,7 +193,7 @@ class LockstepHub:
         self.stats.dropped.append((uav, why))
         if self.fleet.radio is not None:
             self.fleet.radio.set_absent(uav)
-        self._log(f"companion of UAV {uav} {why} at t = {self.fleet.t:.3f} s")
+        self._log(f"companion of UAV {uav} {why} at t = {self.fleet.time_s:.3f} s")
 
     # ----------------------------------------------------------------- loop
     def _read_control(self) -> None:
@@ -212,7 +212,7 @@ class LockstepHub:
                 self._send(reply, addr)
 
     def _wake(self) -> None:
-        t = self.fleet.t
+        t = self.fleet.time_s
         for m in self.members.values():
             if not m.waiting:
                 continue
@@ -251,7 +251,7 @@ class LockstepHub:
         stalled_since: float | None = None
         try:
             while not (self.quit or should_stop()):
-                if duration_s is not None and fleet.t >= duration_s - TIME_EPS_S:
+                if duration_s is not None and fleet.time_s >= duration_s - TIME_EPS_S:
                     break
                 self._read_control()
                 fleet.poll()

@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
             limit = args.duration
 
             def should_stop() -> bool:
-                return stop.is_set() or (limit is not None and fleet.t >= limit)
+                return stop.is_set() or (limit is not None and fleet.time_s >= limit)
 
             control = None
             if args.control_port is not None:  # real time: faults and time on request
@@ -181,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
     slipped = fleet.stats.slipped_s
     if slipped > 0:
         radio_note += f"; fell behind real time x speed-up by {slipped:.2f} s simulated"
-    print(f"uasnet sitl: stopped at t = {fleet.t:.2f} s simulated{radio_note}", flush=True)
+    print(f"uasnet sitl: stopped at t = {fleet.time_s:.2f} s simulated{radio_note}", flush=True)
     return 0
 
 
@@ -267,7 +267,7 @@ def _serve_lockstep(
         flush=True,
     )
     try:
-        while not stop.is_set() and (duration is None or fleet.t < duration):
+        while not stop.is_set() and (duration is None or fleet.time_s < duration):
             fleet.poll()
             try:
                 data, addr = ctl.recvfrom(256)
@@ -296,7 +296,7 @@ def _control(
     if not parts:
         return "error empty command"
     if parts[0] == "time":
-        return f"ok {fleet.t:.6f}"
+        return f"ok {fleet.time_s:.6f}"
     if parts[0] == "quit":
         stop.set()
         return "bye"
@@ -311,9 +311,9 @@ def _control(
             return "error step needs a number of seconds"
         if not 0 < seconds <= MAX_LOCKSTEP_STEP_S:
             return f"error step must be in (0, {MAX_LOCKSTEP_STEP_S:g}] seconds"
-        steps = max(1, round(seconds / fleet.dt))
+        steps = max(1, round(seconds / fleet.physics_step_s))
         advanced = fleet.run_for(seconds, radio_wait_s=radio_wait_s)
         # stopped early at a radio frame still waiting for beacons after radio_wait_s
-        early = advanced < (steps - 0.5) * fleet.dt
-        return f"{'held' if early else 'ok'} {fleet.t:.6f}"
+        early = advanced < (steps - 0.5) * fleet.physics_step_s
+        return f"{'held' if early else 'ok'} {fleet.time_s:.6f}"
     return f"error unknown command {parts[0]!r}"

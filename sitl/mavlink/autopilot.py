@@ -47,9 +47,9 @@ class MissionRun:
     items: list[MissionItem] = field(default_factory=list)
     current: int = 0
     state: int = M.MISSION_STATE_NO_MISSION
-    item_started: float | None = None  # when the vehicle got to the current item's position
+    item_started_s: float | None = None  # when the vehicle got to the current item's position
     jumps_done: dict[int, int] = field(default_factory=dict)
-    speed: float | None = None
+    speed_m_s: float | None = None
 
 
 def wrap_pi(a: float) -> float:
@@ -63,44 +63,44 @@ class Autopilot:
         self,
         sysid: int,
         area_home: Home,
-        start_ne: tuple[float, float],
+        start_ne_m: tuple[float, float],
         params: ParamStore,
         battery_wh: float,
     ) -> None:
         self.sysid = sysid
         self.area_home = area_home
-        self.origin: Vec3 = (float(start_ne[0]), float(start_ne[1]), 0.0)
+        self.origin_ned_m: Vec3 = (float(start_ne_m[0]), float(start_ne_m[1]), 0.0)
         self.params = params
         self.battery_capacity_wh = battery_wh
         self.battery_wh = battery_wh
-        self.pos: Vec3 = self.origin
-        self.vel: Vec3 = (0.0, 0.0, 0.0)
-        self.acc: Vec3 = (0.0, 0.0, 0.0)
-        self.yaw = 0.0
-        self.yaw_rate = 0.0
+        self.position_ned_m: Vec3 = self.origin_ned_m
+        self.velocity_ned_m_s: Vec3 = (0.0, 0.0, 0.0)
+        self.acceleration_ned_m_s2: Vec3 = (0.0, 0.0, 0.0)
+        self.yaw_rad = 0.0
+        self.yaw_rate_rad_s = 0.0
         self.armed = False
         self.mode = Px4Mode.AUTO_LOITER
         self.in_air = False
         self.has_flown = False
-        self.armed_since = 0.0
-        self.landed_since = 0.0
-        self.home: Vec3 = self.origin
-        self.now = 0.0
+        self.armed_since_s = 0.0
+        self.landed_since_s = 0.0
+        self.home_ned_m: Vec3 = self.origin_ned_m
+        self.time_s = 0.0
         self.events: list[Event] = []
         self.mission = MissionRun()
         # mode targets
-        self.hold: Vec3 = self.origin
-        self.hold_speed: float | None = None
-        self.takeoff_z: float | None = None
-        self.land_xy: tuple[float, float] | None = None
+        self.hold_ned_m: Vec3 = self.origin_ned_m
+        self.hold_speed_m_s: float | None = None
+        self.takeoff_down_m: float | None = None
+        self.land_north_east_m: tuple[float, float] | None = None
         self.rtl_phase = "climb"
-        self.rtl_delay_until: float | None = None
+        self.rtl_delay_until_s: float | None = None
         self._return_z = 0.0
         # offboard
         self.setpoint: Setpoint | None = None
-        self.sp_time = -math.inf
-        self.sp_stream_start = -math.inf
-        self.failsafe_until: float | None = None
+        self.setpoint_time_s = -math.inf
+        self.setpoint_stream_start_s = -math.inf
+        self.failsafe_until_s: float | None = None
         self.failsafe_reason = ""
         self.control: Control = (0.0,) * 12  # type: ignore[assignment]
         self.clamped = False
@@ -117,35 +117,37 @@ class Autopilot:
     @property
     def height_m(self) -> float:
         """Height above the (flat) ground, the area frame's z = 0."""
-        return -self.pos[2]
+        return -self.position_ned_m[2]
 
     @property
-    def home_alt_amsl(self) -> float:
-        return self.area_home.alt_m - self.home[2]
+    def home_alt_amsl_m(self) -> float:
+        return self.area_home.alt_m - self.home_ned_m[2]
 
     def global_position(self) -> tuple[float, float, float]:
-        return ned_to_geodetic(self.pos[0], self.pos[1], self.pos[2], self.area_home)
+        return ned_to_geodetic(
+            self.position_ned_m[0], self.position_ned_m[1], self.position_ned_m[2], self.area_home
+        )
 
     def ned_to_geo(self, p: Vec3) -> tuple[float, float, float]:
         return ned_to_geodetic(p[0], p[1], p[2], self.area_home)
 
     def local(self, p: Vec3) -> Vec3:
-        o = self.origin
+        o = self.origin_ned_m
         return (p[0] - o[0], p[1] - o[1], p[2] - o[2])
 
-    def ned_of(self, lat: float, lon: float, alt_amsl: float) -> Vec3:
-        return geodetic_to_ned(lat, lon, alt_amsl, self.area_home)
+    def ned_of(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> Vec3:
+        return geodetic_to_ned(lat_deg, lon_deg, alt_amsl_m, self.area_home)
 
     def item_position(self, it: MissionItem) -> Vec3:
         """Area-frame position of a mission item (lat/lon 0 or missing: current position)."""
         if (it.x == 0 and it.y == 0) or it.x == 0x7FFFFFFF:
-            n, e = self.pos[0], self.pos[1]
+            n, e = self.position_ned_m[0], self.position_ned_m[1]
         else:
             n, e, _ = self.ned_of(it.lat_deg, it.lon_deg, 0.0)
         if not math.isfinite(it.z):
-            d = self.pos[2]
+            d = self.position_ned_m[2]
         elif it.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
-            d = self.home[2] - it.z
+            d = self.home_ned_m[2] - it.z
         elif it.frame in (M.MAV_FRAME_GLOBAL_TERRAIN_ALT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT):
             d = -it.z
         else:
@@ -187,18 +189,18 @@ class Autopilot:
         return None
 
     def stream_alive(self) -> bool:
-        return self.now - self.sp_time <= self.p("COM_OF_LOSS_T")
+        return self.time_s - self.setpoint_time_s <= self.p("COM_OF_LOSS_T")
 
     def stream_recent(self) -> bool:
         """The last setpoint is no older than the 2 Hz stream period."""
-        return self.now - self.sp_time <= 1.0 / STREAM_MIN_RATE_HZ
+        return self.time_s - self.setpoint_time_s <= 1.0 / STREAM_MIN_RATE_HZ
 
     def stream_established(self) -> bool:
         """Setpoints have arrived at > 2 Hz for > 1 s (PX4's rule for engaging OFFBOARD)."""
         return (
             self.setpoint is not None
-            and self.now - self.sp_time <= 1.0 / STREAM_MIN_RATE_HZ
-            and self.now - self.sp_stream_start >= STREAM_MIN_DURATION_S
+            and self.time_s - self.setpoint_time_s <= 1.0 / STREAM_MIN_RATE_HZ
+            and self.time_s - self.setpoint_stream_start_s >= STREAM_MIN_DURATION_S
         )
 
     # ------------------------------------------------------- arm / disarm
@@ -210,14 +212,14 @@ class Autopilot:
             if why:
                 return M.MAV_RESULT_DENIED, why
         self.armed = True
-        self.armed_since = self.now
+        self.armed_since_s = self.time_s
         self.has_flown = self.in_air
-        self.set_home(self.pos if not self.in_air else self.home)
+        self.set_home(self.position_ned_m if not self.in_air else self.home_ned_m)
         self.mission.jumps_done.clear()
         if self.mode is Px4Mode.AUTO_TAKEOFF and not self.in_air:
-            self._start_takeoff(self.takeoff_z)
+            self._start_takeoff(self.takeoff_down_m)
         elif not self.in_air:
-            self.hold = self.pos
+            self.hold_ned_m = self.position_ned_m
         self.text("Armed", M.MAV_SEVERITY_INFO)
         return M.MAV_RESULT_ACCEPTED, ""
 
@@ -227,12 +229,12 @@ class Autopilot:
         if self.in_air and not force:
             return M.MAV_RESULT_DENIED, "Disarming denied: not landed"
         self.armed = False
-        self.failsafe_until = None
+        self.failsafe_until_s = None
         self.text("Disarmed" + (f" ({reason})" if reason else ""), M.MAV_SEVERITY_INFO)
         return M.MAV_RESULT_ACCEPTED, ""
 
     def set_home(self, p: Vec3) -> None:
-        self.home = (p[0], p[1], min(p[2], 0.0))
+        self.home_ned_m = (p[0], p[1], min(p[2], 0.0))
         self.events.append(Event("home"))
 
     # ---------------------------------------------------------------- modes
@@ -248,7 +250,7 @@ class Autopilot:
         if mode is Px4Mode.AUTO_MISSION and not self.mission.items:
             return M.MAV_RESULT_TEMPORARILY_REJECTED, "Mission mode not available: no mission"
         if user:
-            self.failsafe_until = None
+            self.failsafe_until_s = None
         if mode is self.mode:
             return M.MAV_RESULT_ACCEPTED, ""
         self._enter(mode)
@@ -257,27 +259,27 @@ class Autopilot:
     def _enter(self, mode: Px4Mode) -> None:
         prev = self.mode
         self.mode = mode
-        self.hold_speed = None
+        self.hold_speed_m_s = None
         if mode in (
             Px4Mode.AUTO_LOITER,
             Px4Mode.POSCTL,
             Px4Mode.ALTCTL,
             Px4Mode.AUTO_READY,
         ):
-            self.hold = self._braking_point()
+            self.hold_ned_m = self._braking_point()
         elif mode is Px4Mode.AUTO_TAKEOFF:
             self._start_takeoff(None)
         elif mode is Px4Mode.AUTO_LAND:
-            self.land_xy = (self.pos[0], self.pos[1])
+            self.land_north_east_m = (self.position_ned_m[0], self.position_ned_m[1])
         elif mode is Px4Mode.AUTO_RTL:
             self.rtl_phase = "climb"
-            self.rtl_delay_until = None
+            self.rtl_delay_until_s = None
         elif mode is Px4Mode.AUTO_MISSION:
             run = self.mission
             if run.state == M.MISSION_STATE_COMPLETE:
                 run.current = 0
                 run.jumps_done.clear()
-            run.item_started = None
+            run.item_started_s = None
             run.state = M.MISSION_STATE_ACTIVE
         if prev is Px4Mode.AUTO_MISSION and mode is not Px4Mode.AUTO_MISSION:
             if self.mission.state == M.MISSION_STATE_ACTIVE:
@@ -286,71 +288,71 @@ class Autopilot:
 
     def _braking_point(self) -> Vec3:
         if not self.in_air:
-            return self.pos
+            return self.position_ned_m
         tau = 0.3  # about the velocity lag: where a braking multirotor comes to rest
-        p, v = self.pos, self.vel
+        p, v = self.position_ned_m, self.velocity_ned_m_s
         return (p[0] + v[0] * tau, p[1] + v[1] * tau, min(p[2] + v[2] * tau, -IN_AIR_HEIGHT_M))
 
     def _start_takeoff(self, target_z: float | None) -> None:
         if target_z is None:
             target_z = (
-                self.pos[2] - self.p("MIS_TAKEOFF_ALT")
+                self.position_ned_m[2] - self.p("MIS_TAKEOFF_ALT")
                 if not self.in_air
-                else min(self.pos[2], self.home[2] - self.p("MIS_TAKEOFF_ALT"))
+                else min(self.position_ned_m[2], self.home_ned_m[2] - self.p("MIS_TAKEOFF_ALT"))
             )
-        self.takeoff_z = target_z
-        self.hold = (self.pos[0], self.pos[1], target_z)
+        self.takeoff_down_m = target_z
+        self.hold_ned_m = (self.position_ned_m[0], self.position_ned_m[1], target_z)
 
-    def takeoff(self, alt_amsl: float, lat: float, lon: float) -> tuple[int, str]:
+    def takeoff(self, alt_amsl_m: float, lat_deg: float, lon_deg: float) -> tuple[int, str]:
         """NAV_TAKEOFF: finite p7 is an AMSL altitude, NaN means current + MIS_TAKEOFF_ALT."""
         if self.mode is Px4Mode.AUTO_TAKEOFF and self.in_air:
             return M.MAV_RESULT_ACCEPTED, ""  # a retransmit while climbing
-        if math.isfinite(alt_amsl):
-            z = self.area_home.alt_m - alt_amsl
+        if math.isfinite(alt_amsl_m):
+            z = self.area_home.alt_m - alt_amsl_m
             if z > -IN_AIR_HEIGHT_M:
                 return M.MAV_RESULT_DENIED, "Takeoff denied: altitude below ground"
         elif self.in_air:
             # PX4: the takeoff altitude is MIS_TAKEOFF_ALT above home; never descend for it
-            z = min(self.home[2] - self.p("MIS_TAKEOFF_ALT"), self.pos[2])
+            z = min(self.home_ned_m[2] - self.p("MIS_TAKEOFF_ALT"), self.position_ned_m[2])
         else:
-            z = self.pos[2] - self.p("MIS_TAKEOFF_ALT")
-        self.failsafe_until = None
+            z = self.position_ned_m[2] - self.p("MIS_TAKEOFF_ALT")
+        self.failsafe_until_s = None
         if self.mode is not Px4Mode.AUTO_TAKEOFF:
             self._enter(Px4Mode.AUTO_TAKEOFF)
         self._start_takeoff(z)
         return M.MAV_RESULT_ACCEPTED, ""
 
-    def land(self, lat: float, lon: float) -> tuple[int, str]:
-        self.failsafe_until = None
+    def land(self, lat_deg: float, lon_deg: float) -> tuple[int, str]:
+        self.failsafe_until_s = None
         if self.mode is not Px4Mode.AUTO_LAND:
             self._enter(Px4Mode.AUTO_LAND)
-        if math.isfinite(lat) and math.isfinite(lon) and (lat, lon) != (0.0, 0.0):
-            n, e, _ = self.ned_of(lat, lon, 0.0)
-            self.land_xy = (n, e)
+        if math.isfinite(lat_deg) and math.isfinite(lon_deg) and (lat_deg, lon_deg) != (0.0, 0.0):
+            n, e, _ = self.ned_of(lat_deg, lon_deg, 0.0)
+            self.land_north_east_m = (n, e)
         return M.MAV_RESULT_ACCEPTED, ""
 
-    def reposition(self, target: Vec3, speed: float) -> tuple[int, str]:
+    def reposition(self, target_ned_m: Vec3, speed_m_s: float) -> tuple[int, str]:
         if not self.armed or not self.in_air:
             return M.MAV_RESULT_TEMPORARILY_REJECTED, "Reposition rejected: not flying"
-        self.failsafe_until = None
+        self.failsafe_until_s = None
         if self.mode is not Px4Mode.AUTO_LOITER:
             self._enter(Px4Mode.AUTO_LOITER)
-        self.hold = (target[0], target[1], min(target[2], -IN_AIR_HEIGHT_M))
-        self.hold_speed = speed if speed > 0 else None
+        self.hold_ned_m = (target_ned_m[0], target_ned_m[1], min(target_ned_m[2], -IN_AIR_HEIGHT_M))
+        self.hold_speed_m_s = speed_m_s if speed_m_s > 0 else None
         return M.MAV_RESULT_ACCEPTED, ""
 
-    def change_speed(self, speed_type: int, speed: float) -> tuple[int, str]:
-        if speed == -2:
-            self.mission.speed = None
-            self.hold_speed = None
+    def change_speed(self, speed_type: int, speed_m_s: float) -> tuple[int, str]:
+        if speed_m_s == -2:
+            self.mission.speed_m_s = None
+            self.hold_speed_m_s = None
             return M.MAV_RESULT_ACCEPTED, ""
-        if speed_type not in (0, 1) or speed == -1:
+        if speed_type not in (0, 1) or speed_m_s == -1:
             return M.MAV_RESULT_ACCEPTED, ""  # airspeed / climb / descent: nothing to change
-        if not (math.isfinite(speed) and speed > 0):
+        if not (math.isfinite(speed_m_s) and speed_m_s > 0):
             return M.MAV_RESULT_DENIED, "Change speed denied: speed must be > 0"
-        self.mission.speed = speed
-        if self.hold_speed is not None:
-            self.hold_speed = speed
+        self.mission.speed_m_s = speed_m_s
+        if self.hold_speed_m_s is not None:
+            self.hold_speed_m_s = speed_m_s
         return M.MAV_RESULT_ACCEPTED, ""
 
     # -------------------------------------------------------------- mission
@@ -358,7 +360,7 @@ class Autopilot:
         run = self.mission
         run.items = items
         run.current = 0
-        run.item_started = None
+        run.item_started_s = None
         run.jumps_done.clear()
         run.state = M.MISSION_STATE_NOT_STARTED if items else M.MISSION_STATE_NO_MISSION
         if not items and self.mode is Px4Mode.AUTO_MISSION:
@@ -371,7 +373,7 @@ class Autopilot:
         if not 0 <= seq < len(run.items):
             return False
         run.current = seq
-        run.item_started = None
+        run.item_started_s = None
         if run.state == M.MISSION_STATE_COMPLETE:
             run.state = M.MISSION_STATE_NOT_STARTED
         return True
@@ -400,7 +402,7 @@ class Autopilot:
             cmd = it.command
             if cmd == M.MAV_CMD_DO_CHANGE_SPEED:
                 if it.param2 > 0 and math.isfinite(it.param2):
-                    run.speed = it.param2
+                    run.speed_m_s = it.param2
                 self._item_done()
                 continue
             if cmd == M.MAV_CMD_DO_JUMP:
@@ -409,7 +411,7 @@ class Autopilot:
                 if repeat < 0 or done < repeat:
                     run.jumps_done[it.seq] = done + 1
                     run.current = target
-                    run.item_started = None
+                    run.item_started_s = None
                     self.events.append(Event("current"))
                 else:
                     self._item_done()
@@ -433,24 +435,25 @@ class Autopilot:
         run = self.mission
         self.events.append(Event("reached", seq=run.current))
         run.current += 1
-        run.item_started = None
+        run.item_started_s = None
         if run.current < len(run.items):
             self.events.append(Event("current"))
 
     def _nav_item_control(self, it: MissionItem) -> Control:
         run = self.mission
         target = self.item_position(it)
-        cruise = run.speed if run.speed is not None else self.p("MPC_XY_CRUISE")
+        cruise = run.speed_m_s if run.speed_m_s is not None else self.p("MPC_XY_CRUISE")
         cmd = it.command
         if cmd == M.MAV_CMD_NAV_LAND:
             if (
-                math.hypot(target[0] - self.pos[0], target[1] - self.pos[1]) > self.p("NAV_ACC_RAD")
+                math.hypot(target[0] - self.position_ned_m[0], target[1] - self.position_ned_m[1])
+                > self.p("NAV_ACC_RAD")
                 and self.in_air
             ):
-                return self._goto_control((target[0], target[1], self.pos[2]), cruise)
+                return self._goto_control((target[0], target[1], self.position_ned_m[2]), cruise)
             if not self.in_air and self.has_flown:
-                if run.item_started is None:
-                    run.item_started = self.now
+                if run.item_started_s is None:
+                    run.item_started_s = self.time_s
                     self.events.append(Event("reached", seq=run.current))
                     run.state = M.MISSION_STATE_COMPLETE
                 return self._idle_control()
@@ -462,28 +465,32 @@ class Autopilot:
             z = (
                 target[2]
                 if cmd == M.MAV_CMD_NAV_TAKEOFF
-                else min(target[2], self.pos[2] - self.p("MIS_TAKEOFF_ALT"))
+                else min(target[2], self.position_ned_m[2] - self.p("MIS_TAKEOFF_ALT"))
             )
-            if abs(self.pos[2] - z) < ALT_ACCEPT_M and self.in_air:
+            if abs(self.position_ned_m[2] - z) < ALT_ACCEPT_M and self.in_air:
                 if cmd == M.MAV_CMD_NAV_TAKEOFF:
                     self._item_done()
-                return self._goto_control((self.pos[0], self.pos[1], z), cruise)
+                return self._goto_control(
+                    (self.position_ned_m[0], self.position_ned_m[1], z), cruise
+                )
             return self._goto_control(
-                (self.pos[0], self.pos[1], z), cruise, up=self.p("MPC_TKO_SPEED")
+                (self.position_ned_m[0], self.position_ned_m[1], z),
+                cruise,
+                up=self.p("MPC_TKO_SPEED"),
             )
         radius = (
             it.param2 if cmd == M.MAV_CMD_NAV_WAYPOINT and it.param2 > 0 else self.p("NAV_ACC_RAD")
         )
-        dh = math.hypot(target[0] - self.pos[0], target[1] - self.pos[1])
-        dz = abs(target[2] - self.pos[2])
-        if run.item_started is None and dh <= radius and dz <= max(ALT_ACCEPT_M, 0.0):
-            run.item_started = self.now
-        if run.item_started is not None:
+        dh = math.hypot(target[0] - self.position_ned_m[0], target[1] - self.position_ned_m[1])
+        dz = abs(target[2] - self.position_ned_m[2])
+        if run.item_started_s is None and dh <= radius and dz <= max(ALT_ACCEPT_M, 0.0):
+            run.item_started_s = self.time_s
+        if run.item_started_s is not None:
             if cmd == M.MAV_CMD_NAV_LOITER_UNLIM:
                 return self._goto_control(target, cruise)
             wait = it.param1 if cmd in (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_TIME) else 0
             wait = wait if math.isfinite(wait) and wait > 0 else 0.0
-            if self.now - run.item_started >= wait:
+            if self.time_s - run.item_started_s >= wait:
                 self._item_done()  # the next item takes over on the next physics step
                 return self._goto_control(target, cruise)
         return self._goto_control(target, cruise)
@@ -491,11 +498,11 @@ class Autopilot:
     # ------------------------------------------------------------- setpoints
     def on_setpoint(self, sp: Setpoint) -> bool:
         """Take a valid setpoint; True if it asks for more than the velocity limits (clamped)."""
-        if self.now - self.sp_time > 1.0 / STREAM_MIN_RATE_HZ:
-            self.sp_stream_start = self.now
-        self.sp_time = self.now
+        if self.time_s - self.setpoint_time_s > 1.0 / STREAM_MIN_RATE_HZ:
+            self.setpoint_stream_start_s = self.time_s
+        self.setpoint_time_s = self.time_s
         self.setpoint = sp
-        vx, vy, vz = (v if v is not None else 0.0 for v in sp.vel)
+        vx, vy, vz = (v if v is not None else 0.0 for v in sp.velocity_ned_m_s)
         return (
             math.hypot(vx, vy) > self.p("MPC_XY_VEL_MAX") + 1e-9
             or vz < -self.p("MPC_Z_VEL_MAX_UP") - 1e-9
@@ -507,14 +514,14 @@ class Autopilot:
         if sp is None:
             return self._hold_control()
         mask = [0.0, 0.0, 0.0]
-        tgt = list(self.pos)
+        tgt = list(self.position_ned_m)
         ff = [0.0, 0.0, 0.0]
         for a in range(3):
-            if sp.pos[a] is not None:
+            if sp.position_ned_m[a] is not None:
                 mask[a] = 1.0
-                tgt[a] = sp.pos[a]  # type: ignore[assignment]
-            if sp.vel[a] is not None:
-                ff[a] = sp.vel[a]  # type: ignore[assignment]
+                tgt[a] = sp.position_ned_m[a]  # type: ignore[assignment]
+            if sp.velocity_ned_m_s[a] is not None:
+                ff[a] = sp.velocity_ned_m_s[a]  # type: ignore[assignment]
         if mask[2] and tgt[2] > 0.0:
             tgt[2] = 0.0
         hmax, up, dn = (
@@ -545,7 +552,7 @@ class Autopilot:
 
     # ------------------------------------------------------------ controls
     def _idle_control(self) -> Control:
-        return (0.0, 0.0, 0.0, *self.pos, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # type: ignore[return-value]
+        return (0.0, 0.0, 0.0, *self.position_ned_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # type: ignore[return-value]
 
     def _goto_control(
         self, target: Vec3, hspeed: float | None = None, up: float | None = None
@@ -572,12 +579,14 @@ class Autopilot:
         """Hold where it is (in the air) or idle (on the ground): the fallback after an error."""
         if not self.in_air:
             return self._idle_control()
-        return self._goto_control(self.pos)
+        return self._goto_control(self.position_ned_m)
 
     def _hold_control(self) -> Control:
         if not self.in_air:
             return self._idle_control()
-        return self._goto_control(self.hold, self.hold_speed if self.hold_speed else None)
+        return self._goto_control(
+            self.hold_ned_m, self.hold_speed_m_s if self.hold_speed_m_s else None
+        )
 
     def _land_control(self, xy: tuple[float, float]) -> Control:
         h = self.height_m
@@ -600,31 +609,39 @@ class Autopilot:
         )
 
     def _rtl_control(self) -> Control:
-        home = self.home
+        home = self.home_ned_m
         rtl_z = min(home[2] - self.p("RTL_RETURN_ALT"), -IN_AIR_HEIGHT_M)
-        cruise = self.mission.speed if self.mission.speed is not None else self.p("MPC_XY_CRUISE")
+        cruise = (
+            self.mission.speed_m_s
+            if self.mission.speed_m_s is not None
+            else self.p("MPC_XY_CRUISE")
+        )
         if not self.in_air and self.rtl_phase != "land":
             return self._idle_control()
-        dh = math.hypot(home[0] - self.pos[0], home[1] - self.pos[1])
+        dh = math.hypot(home[0] - self.position_ned_m[0], home[1] - self.position_ned_m[1])
         if self.rtl_phase == "climb":
-            if self.pos[2] <= rtl_z + ALT_ACCEPT_M or dh < self.p("NAV_ACC_RAD"):
+            if self.position_ned_m[2] <= rtl_z + ALT_ACCEPT_M or dh < self.p("NAV_ACC_RAD"):
                 self.rtl_phase = "return"
                 self._return_z = (
-                    min(self.pos[2], rtl_z) if dh >= self.p("NAV_ACC_RAD") else self.pos[2]
+                    min(self.position_ned_m[2], rtl_z)
+                    if dh >= self.p("NAV_ACC_RAD")
+                    else self.position_ned_m[2]
                 )
             else:
-                return self._goto_control((self.pos[0], self.pos[1], rtl_z), cruise)
+                return self._goto_control(
+                    (self.position_ned_m[0], self.position_ned_m[1], rtl_z), cruise
+                )
         if self.rtl_phase == "return":
             z = self._return_z
-            if dh <= self.p("NAV_ACC_RAD") and math.hypot(*self.vel[:2]) < 1.0:
+            if dh <= self.p("NAV_ACC_RAD") and math.hypot(*self.velocity_ned_m_s[:2]) < 1.0:
                 self.rtl_phase = "delay"
                 delay = self.p("RTL_LAND_DELAY")
-                self.rtl_delay_until = self.now + delay if delay >= 0 else math.inf
+                self.rtl_delay_until_s = self.time_s + delay if delay >= 0 else math.inf
             else:
                 return self._goto_control((home[0], home[1], z), cruise)
         if self.rtl_phase == "delay":
-            if self.rtl_delay_until is not None and self.now < self.rtl_delay_until:
-                return self._goto_control((home[0], home[1], self.pos[2]), cruise)
+            if self.rtl_delay_until_s is not None and self.time_s < self.rtl_delay_until_s:
+                return self._goto_control((home[0], home[1], self.position_ned_m[2]), cruise)
             self.rtl_phase = "land"
         if not self.in_air:
             return self._idle_control()
@@ -633,12 +650,14 @@ class Autopilot:
     def _takeoff_control(self) -> Control:
         if not self.armed:
             return self._idle_control()
-        z = self.takeoff_z if self.takeoff_z is not None else self.hold[2]
-        if abs(self.pos[2] - z) < 0.1 and self.in_air:
+        z = self.takeoff_down_m if self.takeoff_down_m is not None else self.hold_ned_m[2]
+        if abs(self.position_ned_m[2] - z) < 0.1 and self.in_air:
             self._enter(Px4Mode.AUTO_LOITER)
-            self.hold = (self.pos[0], self.pos[1], z)
+            self.hold_ned_m = (self.position_ned_m[0], self.position_ned_m[1], z)
             return self._hold_control()
-        return self._goto_control((self.hold[0], self.hold[1], z), None, up=self.p("MPC_TKO_SPEED"))
+        return self._goto_control(
+            (self.hold_ned_m[0], self.hold_ned_m[1], z), None, up=self.p("MPC_TKO_SPEED")
+        )
 
     # ---------------------------------------------------------- per tick
     def _failsafe(self) -> None:
@@ -646,7 +665,7 @@ class Autopilot:
             self.failsafe_reason = "offboard"
             if self.armed and self.in_air:
                 delay = self.p("COM_FAIL_ACT_T")
-                self.failsafe_until = self.now + delay
+                self.failsafe_until_s = self.time_s + delay
                 self.text(
                     f"Failsafe: offboard setpoints lost, hold then action in {delay:g} s",
                     M.MAV_SEVERITY_CRITICAL,
@@ -655,15 +674,15 @@ class Autopilot:
                 self.text("Failsafe: offboard setpoints lost, holding", M.MAV_SEVERITY_WARNING)
             self._enter(Px4Mode.AUTO_LOITER)
             return
-        if self.failsafe_until is None:
+        if self.failsafe_until_s is None:
             return
         if self.stream_alive() and self.failsafe_reason == "offboard":
-            self.failsafe_until = None
+            self.failsafe_until_s = None
             self.text("Offboard setpoints back, resuming offboard", M.MAV_SEVERITY_INFO)
             self._enter(Px4Mode.OFFBOARD)
             return
-        if self.now >= self.failsafe_until:
-            self.failsafe_until = None
+        if self.time_s >= self.failsafe_until_s:
+            self.failsafe_until_s = None
             act = int(self.p("COM_OBL_RC_ACT"))
             if act == 3:
                 self.text("Failsafe action: Return", M.MAV_SEVERITY_CRITICAL)
@@ -675,18 +694,26 @@ class Autopilot:
                 self.text("Failsafe action: Hold", M.MAV_SEVERITY_CRITICAL)
 
     def observe(
-        self, now: float, pos: Vec3, vel: Vec3, battery_wh: float, power_w: float, dt: float
+        self,
+        time_s: float,
+        position_ned_m: Vec3,
+        velocity_ned_m_s: Vec3,
+        battery_wh: float,
+        power_w: float,
+        step_s: float,
     ) -> None:
         """Take the vehicle state after a physics step (land detector included)."""
-        self.now = now
+        self.time_s = time_s
+        vel, dt = velocity_ned_m_s, step_s
         if dt > 0:
-            self.acc = (
-                (vel[0] - self.vel[0]) / dt,
-                (vel[1] - self.vel[1]) / dt,
-                (vel[2] - self.vel[2]) / dt,
+            self.acceleration_ned_m_s2 = (
+                (vel[0] - self.velocity_ned_m_s[0]) / dt,
+                (vel[1] - self.velocity_ned_m_s[1]) / dt,
+                (vel[2] - self.velocity_ned_m_s[2]) / dt,
             )
-        self.pos, self.vel, self.battery_wh, self.power_w = pos, vel, battery_wh, power_w
-        height = -pos[2]
+        self.position_ned_m, self.velocity_ned_m_s = position_ned_m, velocity_ned_m_s
+        self.battery_wh, self.power_w = battery_wh, power_w
+        height = -position_ned_m[2]
         if not self.in_air and height > IN_AIR_HEIGHT_M:
             self.in_air = True
             self.has_flown = True
@@ -697,21 +724,21 @@ class Autopilot:
             and (self.control[2] == 0.0 or self.control[5] >= -ON_GROUND_HEIGHT_M)
         ):
             self.in_air = False
-            self.landed_since = now
+            self.landed_since_s = time_s
         self._yaw_dt = dt
 
     def decide(self) -> Control:
         """Failsafes, auto-disarm and the control target for the next physics step."""
-        now = self.now
+        now = self.time_s
         self._failsafe()
         if self.armed and not self.in_air:
             if self.has_flown:
                 t = self.p("COM_DISARM_LAND")
-                if t >= 0 and now - self.landed_since >= t:
+                if t >= 0 and now - self.landed_since_s >= t:
                     self.disarm(False, "landed")
             else:
                 t = self.p("COM_DISARM_PRFLT")
-                if t >= 0 and now - self.armed_since >= t and not self._climb_commanded():
+                if t >= 0 and now - self.armed_since_s >= t and not self._climb_commanded():
                     self.disarm(False, "no takeoff")
         self.control = self._compute_control()
         self._update_yaw(self._yaw_dt)
@@ -719,7 +746,7 @@ class Autopilot:
 
     def _climb_commanded(self) -> bool:
         c = self.control
-        return c[8] < 0.0 or (c[2] == 1.0 and c[5] < self.pos[2] - 0.05)
+        return c[8] < 0.0 or (c[2] == 1.0 and c[5] < self.position_ned_m[2] - 0.05)
 
     def _compute_control(self) -> Control:
         self.clamped = False
@@ -729,7 +756,7 @@ class Autopilot:
                     0.0,
                     0.0,
                     0.0,
-                    *self.pos,
+                    *self.position_ned_m,
                     0.0,
                     0.0,
                     self.p("MPC_Z_VEL_MAX_DN"),
@@ -746,7 +773,7 @@ class Autopilot:
         if m is Px4Mode.AUTO_LAND:
             if not self.in_air:
                 return self._idle_control()
-            xy = self.land_xy or (self.pos[0], self.pos[1])
+            xy = self.land_north_east_m or (self.position_ned_m[0], self.position_ned_m[1])
             return self._land_control(xy)
         if m is Px4Mode.AUTO_RTL:
             return self._rtl_control()
@@ -759,27 +786,27 @@ class Autopilot:
         want: float | None = None
         rate: float | None = None
         if self.mode is Px4Mode.OFFBOARD and self.setpoint is not None:
-            want, rate = self.setpoint.yaw, self.setpoint.yaw_rate
+            want, rate = self.setpoint.yaw_rad, self.setpoint.yaw_rate_rad_s
         elif self.in_air and self.mode in (
             Px4Mode.AUTO_MISSION,
             Px4Mode.AUTO_RTL,
             Px4Mode.AUTO_LOITER,
         ):
             c = self.control
-            dn, de = c[3] - self.pos[0], c[4] - self.pos[1]
+            dn, de = c[3] - self.position_ned_m[0], c[4] - self.position_ned_m[1]
             if c[0] and math.hypot(dn, de) > 2.0:
                 want = math.atan2(de, dn)
         if want is not None and math.isfinite(want):
-            err = wrap_pi(want - self.yaw)
+            err = wrap_pi(want - self.yaw_rad)
             step = max(-max_rate * dt, min(max_rate * dt, err))
-            self.yaw_rate = step / dt if dt > 0 else 0.0
+            self.yaw_rate_rad_s = step / dt if dt > 0 else 0.0
         elif rate is not None and math.isfinite(rate):
-            self.yaw_rate = max(-max_rate, min(max_rate, rate))
-            step = self.yaw_rate * dt
+            self.yaw_rate_rad_s = max(-max_rate, min(max_rate, rate))
+            step = self.yaw_rate_rad_s * dt
         else:
-            self.yaw_rate = 0.0
+            self.yaw_rate_rad_s = 0.0
             step = 0.0
         if self.armed and (self.in_air or self.mode is Px4Mode.OFFBOARD):
-            self.yaw = wrap_pi(self.yaw + step)
+            self.yaw_rad = wrap_pi(self.yaw_rad + step)
         else:
-            self.yaw_rate = 0.0
+            self.yaw_rate_rad_s = 0.0

@@ -78,7 +78,7 @@ class Pending:
     """A command answered IN_PROGRESS whose final ACK is still to come."""
 
     command: Command
-    deadline: float
+    deadline_s: float
     send_ack: Callable[[int], None]
 
 
@@ -154,7 +154,7 @@ class CommandHandler:
             self.pending = None
             result, _ = self.ap.set_mode(Px4Mode.OFFBOARD)
             p.send_ack(result)
-        elif now >= p.deadline or not self.ap.stream_alive():
+        elif now >= p.deadline_s or not self.ap.stream_alive():
             self.pending = None
             self.ap.text(
                 "Switching to Offboard failed: setpoint stream too slow or stopped",
@@ -172,7 +172,7 @@ class CommandHandler:
 
     def _alt_amsl(self, c: Command, alt: float) -> float:
         if c.frame in RELATIVE:
-            return self.ap.home_alt_amsl + alt
+            return self.ap.home_alt_amsl_m + alt
         return alt
 
     def takeoff(self, c: Command) -> tuple[int, str]:
@@ -220,7 +220,7 @@ class CommandHandler:
         ):
             # Setpoints are coming but not yet for long enough: answer IN_PROGRESS now, the
             # final ACK when the stream qualifies (PX4's > 2 Hz for > 1 s rule).
-            self.pending = Pending(c, self.ap.now + OFFBOARD_WAIT_S, send_ack)
+            self.pending = Pending(c, self.ap.time_s + OFFBOARD_WAIT_S, send_ack)
             send_ack(M.MAV_RESULT_IN_PROGRESS)
             return None
         return self.set_mode(c)
@@ -258,7 +258,7 @@ class CommandHandler:
             n, e, d = ap.ned_of(tlat, tlon, alt_amsl)
         else:
             n, e, _ = ap.ned_of(tlat, tlon, 0.0)
-            d = ap.pos[2]
+            d = ap.position_ned_m[2]
         speed = p[0] if _finite(p[0]) and p[0] > 0 else -1.0
         return ap.reposition((n, e, d), speed)
 
@@ -271,7 +271,7 @@ class CommandHandler:
         p = c.params
         ap = self.ap
         if _finite(p[0]) and int(p[0]) == 1:
-            ap.set_home(ap.pos)
+            ap.set_home(ap.position_ned_m)
             return M.MAV_RESULT_ACCEPTED, ""
         if not _finite(p[4], p[5], p[6]):
             return M.MAV_RESULT_DENIED, "DO_SET_HOME: latitude, longitude and altitude needed"

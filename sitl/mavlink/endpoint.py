@@ -71,9 +71,9 @@ class VehicleEndpoint(Services):
             "PARAM_REQUEST_LIST": self._on_param_list,
             "PARAM_REQUEST_READ": self._on_param_read,
             "PARAM_SET": self._on_param_set,
-            "MISSION_COUNT": lambda m: self.mission.on_count(m, self.ap.now, self._send),
-            "MISSION_ITEM_INT": lambda m: self.mission.on_item(m, self.ap.now, self._send),
-            "MISSION_ITEM": lambda m: self.mission.on_item(m, self.ap.now, self._send),
+            "MISSION_COUNT": lambda m: self.mission.on_count(m, self.ap.time_s, self._send),
+            "MISSION_ITEM_INT": lambda m: self.mission.on_item(m, self.ap.time_s, self._send),
+            "MISSION_ITEM": lambda m: self.mission.on_item(m, self.ap.time_s, self._send),
             "MISSION_REQUEST_LIST": lambda m: self.mission.on_request_list(m, self._send),
             "MISSION_REQUEST_INT": lambda m: self.mission.on_request(m, self._send),
             "MISSION_REQUEST": lambda m: self.mission.on_request(m, self._send),
@@ -97,12 +97,12 @@ class VehicleEndpoint(Services):
         """STATUSTEXT on every link; with a key, at most one per TEXT_MIN_INTERVAL_S."""
         if key:
             th = self._throttles.setdefault(key, _Throttle())
-            if self.ap.now - th.last < TEXT_MIN_INTERVAL_S:
+            if self.ap.time_s - th.last < TEXT_MIN_INTERVAL_S:
                 th.suppressed += 1
                 return
             if th.suppressed:
                 text = f"{text} (+{th.suppressed} more)"
-            th.last, th.suppressed = self.ap.now, 0
+            th.last, th.suppressed = self.ap.time_s, 0
         self.broadcast(mav.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
 
     def poll(self, now: float) -> int:
@@ -155,7 +155,7 @@ class VehicleEndpoint(Services):
     def tick(self, now: float) -> None:
         """After the physics step: pending commands, mission timeouts, events, telemetry."""
         for link in self.links:
-            link.now = now  # the time its sends are stamped (tlog) and faulted at
+            link.time_s = now  # the time its sends are stamped (tlog) and faulted at
         if self.commands.pending is not None:
             self.commands.tick(now)
         if self.mission.uploading:
@@ -240,7 +240,7 @@ class VehicleEndpoint(Services):
         if msgid not in self.telemetry.builders:
             return M.MAV_RESULT_DENIED
         link = self._link or self.links[0]
-        self.streams[id(link)].set_interval(msgid, interval_us, self.ap.now)
+        self.streams[id(link)].set_interval(msgid, interval_us, self.ap.time_s)
         return M.MAV_RESULT_ACCEPTED
 
     def get_message_interval(self, msgid: int) -> int:
@@ -283,9 +283,9 @@ class VehicleEndpoint(Services):
         ap = self.ap
         try:
             if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-                sp = parse_local(msg, ap.origin, ap.pos, ap.yaw)
+                sp = parse_local(msg, ap.origin_ned_m, ap.position_ned_m, ap.yaw_rad)
             else:
-                sp = parse_global(msg, ap.area_home, ap.home_alt_amsl)
+                sp = parse_global(msg, ap.area_home, ap.home_alt_amsl_m)
         except SetpointError as exc:
             self.status.rejected_setpoints += 1
             self.statustext(f"Setpoint rejected: {exc}", M.MAV_SEVERITY_WARNING, key="setpoint")
@@ -360,7 +360,7 @@ class VehicleEndpoint(Services):
 
     def _on_timesync(self, msg: mav.MAVLink_message) -> None:
         if msg.tc1 == 0:
-            self._send(mav.MAVLink_timesync_message(int(self.ap.now * 1e9), msg.ts1))
+            self._send(mav.MAVLink_timesync_message(int(self.ap.time_s * 1e9), msg.ts1))
 
     def _on_ftp(self, msg: mav.MAVLink_message) -> None:
         """No MAVLink-FTP here: NAK every request at once so clients fall back (MAVProxy)."""

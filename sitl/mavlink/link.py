@@ -87,7 +87,7 @@ class Link:
         self.tlog = tlog
         self.tlog_outgoing = tlog_outgoing
         self.stats = LinkStats()
-        self.now = 0.0
+        self.time_s = 0.0
         self.faults = LinkFault()
         self._fault_rng = np.random.default_rng([sysid, compid, len(name)])
 
@@ -107,7 +107,7 @@ class Link:
 
     def _dropped(self) -> bool:
         f = self.faults
-        if self.now < f.blackout_until_s:
+        if self.time_s < f.blackout_until_s:
             return True
         return f.loss > 0.0 and bool(self._fault_rng.random() < f.loss)
 
@@ -121,7 +121,7 @@ class Link:
         tx.seq = (tx.seq + 1) % 256
         self.stats.sent += 1
         if self.tlog is not None and self.tlog_outgoing:
-            self.tlog.write(self.now, buf)
+            self.tlog.write(self.time_s, buf)
         if self._dropped():
             self.stats.dropped_out += 1
             return
@@ -139,7 +139,7 @@ class Link:
 
     def receive(self, now: float) -> list[tuple[mav.MAVLink_message, Addr]]:
         """Every message waiting on the socket (bounded per call, so a flood cannot starve us)."""
-        self.now = now
+        self.time_s = now
         out: list[tuple[mav.MAVLink_message, Addr]] = []
         for _ in range(MAX_DATAGRAMS_PER_POLL):
             try:

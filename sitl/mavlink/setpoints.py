@@ -56,10 +56,10 @@ MAX_ABS_POSITION = 1e7  # m (local frames) or degrees/metres (global): anything 
 class Setpoint:
     """What to follow, per axis; None = not commanded on that axis. Area NED frame, rad."""
 
-    pos: Axis3
-    vel: Axis3
-    yaw: float | None
-    yaw_rate: float | None
+    position_ned_m: Axis3
+    velocity_ned_m_s: Axis3
+    yaw_rad: float | None
+    yaw_rate_rad_s: float | None
     type_mask: int
     frame: int
 
@@ -155,7 +155,7 @@ def parse_local(
 def parse_global(
     msg: mav.MAVLink_set_position_target_global_int_message,
     area_home: Home,
-    home_alt_amsl: float,
+    home_alt_amsl_m: float,
 ) -> Setpoint:
     """SET_POSITION_TARGET_GLOBAL_INT -> Setpoint in the area frame (flat ground at home alt)."""
     frame, mask = int(msg.coordinate_frame), int(msg.type_mask)
@@ -174,7 +174,7 @@ def parse_global(
     }
     _check_common(mask, f)
     if frame in _RELATIVE_ALT:
-        alt_amsl = home_alt_amsl + msg.alt
+        alt_amsl = home_alt_amsl_m + msg.alt
     elif frame in _TERRAIN_ALT:
         alt_amsl = area_home.alt_m + msg.alt
     else:

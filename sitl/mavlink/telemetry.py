@@ -117,12 +117,12 @@ class Telemetry:
 
     @property
     def boot_ms(self) -> int:
-        return int(self.ap.now * 1000) & 0xFFFFFFFF
+        return int(self.ap.time_s * 1000) & 0xFFFFFFFF
 
     def heartbeat(self) -> mav.MAVLink_message:
         ap = self.ap
         base = ap.mode.base_mode_flags | (M.MAV_MODE_FLAG_SAFETY_ARMED if ap.armed else 0)
-        if ap.failsafe_until is not None:
+        if ap.failsafe_until_s is not None:
             state = M.MAV_STATE_CRITICAL
         else:
             state = M.MAV_STATE_ACTIVE if ap.armed else M.MAV_STATE_STANDBY
@@ -189,18 +189,18 @@ class Telemetry:
         )
 
     def _hdg_cdeg(self) -> int:
-        return round(math.degrees(self.ap.yaw) % 360.0 * 100) % 36000
+        return round(math.degrees(self.ap.yaw_rad) % 360.0 * 100) % 36000
 
     def global_position_int(self) -> mav.MAVLink_message:
         ap = self.ap
         lat, lon, alt = ap.global_position()
-        v = ap.vel
+        v = ap.velocity_ned_m_s
         return mav.MAVLink_global_position_int_message(
             self.boot_ms,
             round(lat * 1e7),
             round(lon * 1e7),
             round(alt * 1000),
-            round((ap.home[2] - ap.pos[2]) * 1000),
+            round((ap.home_ned_m[2] - ap.position_ned_m[2]) * 1000),
             round(v[0] * 100),
             round(v[1] * 100),
             round(v[2] * 100),
@@ -209,19 +209,19 @@ class Telemetry:
 
     def local_position_ned(self) -> mav.MAVLink_message:
         ap = self.ap
-        x, y, z = ap.local(ap.pos)
-        v = ap.vel
+        x, y, z = ap.local(ap.position_ned_m)
+        v = ap.velocity_ned_m_s
         return mav.MAVLink_local_position_ned_message(self.boot_ms, x, y, z, v[0], v[1], v[2])
 
     def attitude(self) -> mav.MAVLink_message:
         ap = self.ap
-        a = ap.acc
-        c, s = math.cos(ap.yaw), math.sin(ap.yaw)
+        a = ap.acceleration_ned_m_s2
+        c, s = math.cos(ap.yaw_rad), math.sin(ap.yaw_rad)
         fwd, right = c * a[0] + s * a[1], -s * a[0] + c * a[1]
         pitch = -math.atan2(fwd, G) if ap.in_air else 0.0
         roll = math.atan2(right, G) if ap.in_air else 0.0
         return mav.MAVLink_attitude_message(
-            self.boot_ms, roll, pitch, ap.yaw, 0.0, 0.0, ap.yaw_rate
+            self.boot_ms, roll, pitch, ap.yaw_rad, 0.0, 0.0, ap.yaw_rate_rad_s
         )
 
     def gps_raw_int(self) -> mav.MAVLink_message:
@@ -230,14 +230,14 @@ class Telemetry:
         sigma = ap.p("SIM_GPS_NOISE")
         if not ap.gps_ok():
             return mav.MAVLink_gps_raw_int_message(
-                int(ap.now * 1e6), M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535, 65535, 65535, 65535, 0
+                int(ap.time_s * 1e6), M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535, 65535, 65535, 65535, 0
             )
         if sigma > 0:
             dn, de, dd = self.rng.normal(0.0, sigma, 3)
             lat += math.degrees(dn / 6_378_137.0)
             lon += math.degrees(de / (6_378_137.0 * math.cos(math.radians(lat))))
             alt -= 1.5 * dd
-        vn, ve = ap.vel[0], ap.vel[1]
+        vn, ve = ap.velocity_ned_m_s[0], ap.velocity_ned_m_s[1]
         sigma_v = ap.p("SIM_GPS_VNOISE")
         if sigma_v > 0:  # the receiver's Doppler velocity: noisy like its position
             dvn, dve = self.rng.normal(0.0, sigma_v, 2)
@@ -246,7 +246,7 @@ class Telemetry:
         cog = round(math.degrees(math.atan2(ve, vn)) % 360 * 100) if speed > 0.2 else 65535
         eph = max(round(sigma * 100), 30)
         return mav.MAVLink_gps_raw_int_message(
-            int(ap.now * 1e6),
+            int(ap.time_s * 1e6),
             M.GPS_FIX_TYPE_3D_FIX,
             round(lat * 1e7),
             round(lon * 1e7),
@@ -274,10 +274,10 @@ class Telemetry:
             if not c[axis]:
                 mask |= (1, 2, 4)[axis]
         sp = ap.setpoint if ap.mode is Px4Mode.OFFBOARD else None
-        yaw, yaw_rate = ap.yaw, 0.0
-        if sp is not None and sp.yaw is None:
+        yaw, yaw_rate = ap.yaw_rad, 0.0
+        if sp is not None and sp.yaw_rad is None:
             mask |= 1024
-            yaw_rate = ap.yaw_rate
+            yaw_rate = ap.yaw_rate_rad_s
         else:
             mask |= 2048
         return mav.MAVLink_position_target_local_ned_message(
@@ -299,8 +299,8 @@ class Telemetry:
 
     def home_position(self) -> mav.MAVLink_message:
         ap = self.ap
-        lat, lon, alt = ap.ned_to_geo(ap.home)
-        x, y, z = ap.local(ap.home)
+        lat, lon, alt = ap.ned_to_geo(ap.home_ned_m)
+        x, y, z = ap.local(ap.home_ned_m)
         return mav.MAVLink_home_position_message(
             round(lat * 1e7),
             round(lon * 1e7),
@@ -312,14 +312,14 @@ class Telemetry:
             0.0,
             0.0,
             0.0,
-            int(ap.now * 1e6),
+            int(ap.time_s * 1e6),
         )
 
     def gps_global_origin(self) -> mav.MAVLink_message:
         ap = self.ap
-        lat, lon, alt = ap.ned_to_geo(ap.origin)
+        lat, lon, alt = ap.ned_to_geo(ap.origin_ned_m)
         return mav.MAVLink_gps_global_origin_message(
-            round(lat * 1e7), round(lon * 1e7), round(alt * 1000), int(ap.now * 1e6)
+            round(lat * 1e7), round(lon * 1e7), round(alt * 1000), int(ap.time_s * 1e6)
         )
 
     def autopilot_version(self) -> mav.MAVLink_message:

@@ -48,7 +48,7 @@ class RadioError(OSError):
 
 
 class FunctionClock:
-    """A Clock read from a function, e.g. the fleet's own simulated time (`lambda: fleet.t`).
+    """A Clock read from a function, e.g. the fleet's own simulated time (`lambda: fleet.time_s`).
 
     Never asks to wait: its host calls `tick()` at every physics step, which meets the
     radio's deadlines to within one step."""

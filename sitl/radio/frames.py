@@ -1,12 +1,12 @@
 """The radio's frame engine: one shared World (batch 1), the frame clock, beacon collection and
 resolution, ACK bookkeeping. No sockets here (sitl.radio.endpoint carries the messages).
 
-Frame k starts at clock time t0 + k dt (t0: when the episode started). At its start
+Frame k starts at clock time start_s + k frame_s (start_s: when the episode started). At its start
 the engine takes the vehicles' actual state from the provider, hands it to the
 world (`set_vehicles` + `end_frame`, or `reset` + `set_vehicles` + `begin_frame` at
 the episode start), so the frame's channels are drawn at the actual positions.
 Beacons are collected until every UAV has beaconed (or said 'none'); in real-time
-mode also until the beacon window closes at t0 + (k + window_fraction) dt, after
+mode also until the beacon window closes at start_s + (k + window_fraction) frame_s, after
 which the silent UAVs' frames are 'none'. Then all beacons are resolved together
 with `World.play_frame` (collisions need them all at once).
 """
@@ -111,11 +111,11 @@ class FrameEngine:
         self.lockstep = lockstep
         self.window_fraction = window_fraction
         self.on_frame = on_frame
-        self.dt = self.world.dt
+        self.frame_s = self.world.dt
         self.n_uav = self.world.n_uav
         self.stats = RadioStats()
         self.records: list[FrameRecord] = []
-        self.t0 = 0.0
+        self.start_s = 0.0
         self.current: _Frame | None = None
         self.absent: set[int] = set()
         """UAVs whose beacons no frame waits for (their companion is gone)."""
@@ -128,7 +128,7 @@ class FrameEngine:
         w.reset([seed])
         self._take_vehicles()
         w.begin_frame(draw_fading=False)
-        self.t0 = now
+        self.start_s = now
         self.records = []
         self._deliveries = {}
         self._begin()
@@ -156,7 +156,7 @@ class FrameEngine:
         return self.lockstep and self.current is not None and not self.current.resolved
 
     def frame_start(self, k: int) -> float:
-        return self.t0 + k * self.dt
+        return self.start_s + k * self.frame_s
 
     def next_deadline(self) -> float | None:
         """Clock time of the next thing the engine will do on its own."""
@@ -166,7 +166,7 @@ class FrameEngine:
         if not f.resolved:  # lockstep: nothing happens until the beacons are in
             if self.lockstep:
                 return None
-            return self.frame_start(f.index) + self.window_fraction * self.dt
+            return self.frame_start(f.index) + self.window_fraction * self.frame_s
         return self.frame_start(f.index + 1)
 
     def advance(self, now: float) -> list[tuple[int, Message]]:
@@ -176,7 +176,7 @@ class FrameEngine:
         while (f := self.current) is not None:
             k = f.index
             if not f.resolved:
-                window_closed = now >= self.frame_start(k) + self.window_fraction * self.dt
+                window_closed = now >= self.frame_start(k) + self.window_fraction * self.frame_s
                 heard = len(f.beacons) + len(self.absent - f.beacons.keys())
                 if heard >= self.n_uav or (not self.lockstep and window_closed):
                     out += self._resolve(f)
@@ -282,7 +282,7 @@ class FrameEngine:
                         w.rep_queue[0, i, j],
                         float(w.t_gen[0, j]),
                         w.rep_tvr[0, i, j],
-                        self.dt,
+                        self.frame_s,
                     )
                 )
                 self._deliveries[(f.index, i)] = j

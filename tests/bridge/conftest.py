@@ -45,10 +45,10 @@ class SimClock:
         self.fleet = fleet
 
     def now(self) -> float:
-        return self.fleet.t
+        return self.fleet.time_s
 
     def wait(self, seconds: float, fileno: int | None = None) -> None:
-        self.fleet.run_for(max(seconds, self.fleet.dt))
+        self.fleet.run_for(max(seconds, self.fleet.physics_step_s))
 
 
 class LockstepSim:
@@ -84,7 +84,7 @@ class LockstepSim:
         return f"udpout://127.0.0.1:{self.api_link.local[1]}"
 
     def truth_local(self) -> tuple[float, float, float]:
-        return self.ap.local(self.ap.pos)
+        return self.ap.local(self.ap.position_ned_m)
 
     def connect(self, url: str | None = None, timeout_s: float = 5.0, **kw: Any) -> Vehicle:
         v = Vehicle.connect(url or self.url, timeout_s, clock=self.clock, **kw)

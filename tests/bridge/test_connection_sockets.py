@@ -132,7 +132,7 @@ def test_link_loss_detected_and_recovered(sim: LockstepSim) -> None:
     v.conn.on_link_lost(lost.append)
     send = sim.api_link.send
     sim.api_link.send = lambda msg: None  # the vehicle's packets stop reaching us
-    t0 = sim.fleet.t
+    t0 = sim.fleet.time_s
     assert v.wait_until(lambda: bool(lost), 5.0)
     last_hb = v.conn.watchdog.last_heartbeat_s
     assert last_hb is not None and 3.0 <= lost[0] - last_hb < 3.05  # our 3 s timeout

@@ -35,14 +35,14 @@ def test_a_blackout_is_seen_as_link_loss_and_recovered(sim: LockstepSim) -> None
     assert v.conn.link_state() is LinkState.CONNECTED
     sim.fleet.set_link_fault(0, blackout_s=5.0)
     lost_at = None
-    t0 = sim.fleet.t
-    while sim.fleet.t - t0 < 10.0:
+    t0 = sim.fleet.time_s
+    while sim.fleet.time_s - t0 < 10.0:
         v.conn.spin_for(0.1)
         state = v.conn.link_state()
         if state is LinkState.LOST and lost_at is None:
-            lost_at = sim.fleet.t - t0
+            lost_at = sim.fleet.time_s - t0
         if lost_at is not None and state is LinkState.CONNECTED:
-            back_at = sim.fleet.t - t0
+            back_at = sim.fleet.time_s - t0
             break
     else:
         raise AssertionError(f"link lost at {lost_at}, never back")

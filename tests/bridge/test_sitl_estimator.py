@@ -35,7 +35,7 @@ def test_vehicle_state_from_telemetry(sim: LockstepSim) -> None:
     s = v.state
     assert s.armed and s.mode is not None and s.mode.name == "AUTO_LOITER" and s.in_air
     assert s.local_position is not None and math.dist(s.local_position, sim.truth_local()) < 0.05
-    assert s.home is not None and abs(s.home.alt_amsl_m - sim.ap.home_alt_amsl) < 0.01
+    assert s.home is not None and abs(s.home.alt_amsl_m - sim.ap.home_alt_amsl_m) < 0.01
     assert s.relative_alt_m == pytest.approx(10.0, abs=0.3)
     assert s.gps is not None and s.gps.fix_type >= 3 and s.gps.local is not None
     assert s.battery_remaining_pct is not None and 0 < s.battery_remaining_pct <= 100
@@ -75,7 +75,9 @@ def fly_and_measure(sim: LockstepSim, gps_velocity: bool) -> dict[str, float]:
         est_h.append(float(np.hypot(e[0], e[1])))
         vel.append(
             float(
-                np.linalg.norm(np.array(gps_only.state.estimated_velocity) - np.array(sim.ap.vel))
+                np.linalg.norm(
+                    np.array(gps_only.state.estimated_velocity) - np.array(sim.ap.velocity_ned_m_s)
+                )
             )
         )
 

@@ -34,20 +34,20 @@ def test_velocity_session_flies_the_velocity_then_holds(sim: LockstepSim) -> Non
     sim.fly(v, 10.0)
     s = v.offboard()
     s.set_velocity(3.0, -2.0, 0.0)
-    t0 = sim.fleet.t
+    t0 = sim.fleet.time_s
     s.start()
     assert s.state is OffboardState.ACTIVE and sim.ap.mode.name == "OFFBOARD"
     v.conn.spin_for(4.0)
-    vel = sim.ap.vel
+    vel = sim.ap.velocity_ned_m_s
     assert abs(vel[0] - 3.0) < 0.05 and abs(vel[1] + 2.0) < 0.05
-    rate = s.stream.sent / (sim.fleet.t - t0)
+    rate = s.stream.sent / (sim.fleet.time_s - t0)
     assert rate >= 19.0 and s.stream.max_gap_s <= 0.1  # 20 Hz stream, >= 10 Hz always
     s.hold()
     assert s.state is OffboardState.STOPPED and sim.ap.mode.name == "AUTO_LOITER"
     sent = s.stream.sent
     v.conn.spin_for(3.0)
     assert s.stream.sent == sent  # stream stopped
-    assert math.hypot(*sim.ap.vel[:2]) < 0.1  # holding
+    assert math.hypot(*sim.ap.velocity_ned_m_s[:2]) < 0.1  # holding
     assert v.state.mode is Px4Mode.AUTO_LOITER
     s.close()
     v.conn.spin_for(0.5)
@@ -73,7 +73,7 @@ def test_excessive_velocity_is_clamped_before_sending(sim: LockstepSim) -> None:
     s.set_velocity(-30.0, 0.0, 0.0)
     s.start()
     v.conn.spin_for(8.0)
-    assert sim.ap.vel[0] == pytest.approx(-25.0, abs=0.1)
+    assert sim.ap.velocity_ned_m_s[0] == pytest.approx(-25.0, abs=0.1)
     assert sim.fleet.endpoints[0].status.clamped_setpoints == 0  # vehicle never saw > limit
     s.hold()
 

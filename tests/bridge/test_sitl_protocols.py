@@ -88,12 +88,12 @@ def test_vehicle_that_never_answers_times_out(sim: LockstepSim) -> None:
     v = sim.connect()
     ep = sim.fleet.endpoints[0]
     ep._dispatch["COMMAND_LONG"] = lambda msg: None
-    t0 = sim.fleet.t
+    t0 = sim.fleet.time_s
     with pytest.raises(
         CommandTimeout, match=r"COMPONENT_ARM_DISARM \(400\): no answer .* 4 attempts"
     ):
         v.arm()
-    assert 1.9 < sim.fleet.t - t0 < 2.2  # 4 x 0.5 s
+    assert 1.9 < sim.fleet.time_s - t0 < 2.2  # 4 x 0.5 s
 
 
 def test_offboard_switch_in_progress_is_followed_to_the_end(sim: LockstepSim) -> None:
@@ -112,10 +112,10 @@ def test_read_parameters_and_limits(sim: LockstepSim) -> None:
     lim = v.velocity_limits()
     assert (lim.xy_max, lim.up_max, lim.down_max) == (25.0, 3.0, 1.5)
     assert v.read_param("COM_OBL_RC_ACT") == 3.0  # INT32, bytewise
-    t0 = sim.fleet.t
+    t0 = sim.fleet.time_s
     with pytest.raises(ParameterError, match="NO_SUCH_PARAM of system 1: no PARAM_VALUE"):
         read_param(v.conn, "NO_SUCH_PARAM")
-    assert sim.fleet.t - t0 < 3.0
+    assert sim.fleet.time_s - t0 < 3.0
 
 
 def test_mission_upload_download_clear(sim: LockstepSim) -> None:
@@ -145,10 +145,10 @@ def test_mission_refused_by_the_vehicle(sim: LockstepSim) -> None:
 def test_mission_to_silent_vehicle_fails_in_bounded_time(sim: LockstepSim) -> None:
     v = sim.connect()
     sim.fleet.endpoints[0]._dispatch["MISSION_COUNT"] = lambda msg: None
-    t0 = sim.fleet.t
+    t0 = sim.fleet.time_s
     with pytest.raises(MissionError, match="no MISSION_REQUEST_INT for item 0 after 5 retries"):
         v.missions.upload([MissionItem.waypoint(47.0, 8.0, 10.0)])
-    assert sim.fleet.t - t0 == pytest.approx(9.0, abs=0.1)  # 6 x 1500 ms
+    assert sim.fleet.time_s - t0 == pytest.approx(9.0, abs=0.1)  # 6 x 1500 ms
 
 
 def test_command_round_trip_in_real_time(realtime_sim: RealtimeSim) -> None:

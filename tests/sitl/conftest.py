@@ -106,7 +106,7 @@ class Sim:
     ) -> Any:
         """Step simulated time until a message of that type satisfies cond (or fail)."""
         types = (mtype,) if isinstance(mtype, str) else mtype
-        t_end = self.fleet.t + timeout_s
+        t_end = self.fleet.time_s + timeout_s
         while True:
             self.drain()
             for i, m in enumerate(self.queue):
@@ -114,14 +114,14 @@ class Sim:
                     del self.queue[: i + 1]
                     return m
             self.queue.clear()
-            if self.fleet.t >= t_end:
+            if self.fleet.time_s >= t_end:
                 raise AssertionError(f"no {types} within {timeout_s} s of simulated time")
             self.step(step_s)
 
     def until(self, cond: Callable[[], bool], timeout_s: float, step_s: float = 0.05) -> None:
-        t_end = self.fleet.t + timeout_s
+        t_end = self.fleet.time_s + timeout_s
         while not cond():
-            if self.fleet.t >= t_end:
+            if self.fleet.time_s >= t_end:
                 raise AssertionError(f"condition not met within {timeout_s} s of simulated time")
             self.step(step_s)
             self.drain()
@@ -185,7 +185,7 @@ class Sim:
         return self.wait("PARAM_VALUE", lambda m: m.param_id == name, 1.0, step_s=0.01)
 
     def local_pos(self) -> tuple[float, float, float]:
-        return self.ap.local(self.ap.pos)
+        return self.ap.local(self.ap.position_ned_m)
 
     def stream_velocity(
         self,

@@ -86,7 +86,7 @@ def test_land_disarms_on_touchdown(sim: Sim) -> None:
     sim.until(lambda: not sim.ap.in_air, 30)
     assert sim.ap.armed  # COM_DISARM_LAND = 2 s
     sim.until(lambda: not sim.ap.armed, 3)
-    assert abs(sim.ap.pos[2]) < 1e-9
+    assert abs(sim.ap.position_ned_m[2]) < 1e-9
 
 
 def test_disarm_in_air_refused_unless_forced(sim: Sim) -> None:
@@ -100,7 +100,7 @@ def test_disarm_in_air_refused_unless_forced(sim: Sim) -> None:
 def test_rtl_climbs_returns_and_lands(sim: Sim) -> None:
     sim.set_param("RTL_RETURN_ALT", 15.0)
     sim.fly_to_altitude(5.0)
-    home = sim.ap.home
+    home = sim.ap.home_ned_m
     sim.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 3)
     sim.stream_position(30, 20, -5, 0.1)
     assert sim.set_mode(6).result in (ACCEPTED, 5)
@@ -111,7 +111,7 @@ def test_rtl_climbs_returns_and_lands(sim: Sim) -> None:
     sim.until(lambda: sim.ap.rtl_phase != "climb", 20)
     assert sim.ap.height_m > 14.0
     sim.until(lambda: not sim.ap.armed, 120)
-    assert math.hypot(sim.ap.pos[0] - home[0], sim.ap.pos[1] - home[1]) < 1.0
+    assert math.hypot(sim.ap.position_ned_m[0] - home[0], sim.ap.position_ned_m[1] - home[1]) < 1.0
 
 
 @pytest.mark.parametrize(
@@ -191,7 +191,7 @@ def test_reposition_command_int_global(sim: Sim) -> None:
         == TEMP
     )  # not flying yet
     sim.fly_to_altitude(5.0)
-    n, e = sim.ap.pos[0] + 30.0, sim.ap.pos[1] - 20.0
+    n, e = sim.ap.position_ned_m[0] + 30.0, sim.ap.position_ned_m[1] - 20.0
     lat, lon, _ = ned_to_geodetic(n, e, 0, sim.scenario.area.home)
     ack = sim.command_int(
         M.MAV_CMD_DO_REPOSITION,
@@ -207,13 +207,13 @@ def test_reposition_command_int_global(sim: Sim) -> None:
     assert ack.result == ACCEPTED
     assert sim.ap.mode.name == "AUTO_LOITER"
     sim.step(25.0)
-    assert math.hypot(sim.ap.pos[0] - n, sim.ap.pos[1] - e) < 0.3
+    assert math.hypot(sim.ap.position_ned_m[0] - n, sim.ap.position_ned_m[1] - e) < 0.3
     assert abs(sim.ap.height_m - 8.0) < 0.3
 
 
 def test_change_speed_and_set_home(sim: Sim) -> None:
     assert sim.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 7.5, -1).result == ACCEPTED
-    assert sim.ap.mission.speed == 7.5
+    assert sim.ap.mission.speed_m_s == 7.5
     assert sim.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, -3, -1).result == DENIED
     from sitl.model.geodesy import ned_to_geodetic
 
@@ -221,10 +221,10 @@ def test_change_speed_and_set_home(sim: Sim) -> None:
     assert sim.command(M.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, lat, lon, alt).result == ACCEPTED
     hp = sim.wait("HOME_POSITION")
     assert abs(hp.latitude / 1e7 - lat) < 1e-5  # COMMAND_LONG params are float32
-    assert abs(sim.ap.home[0] - 50) < 0.5 and abs(sim.ap.home[1] - 60) < 0.5
+    assert abs(sim.ap.home_ned_m[0] - 50) < 0.5 and abs(sim.ap.home_ned_m[1] - 60) < 0.5
     assert sim.command(M.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, math.nan, 0, 0).result == DENIED
     assert sim.command(M.MAV_CMD_DO_SET_HOME, 1).result == ACCEPTED
-    assert sim.ap.home == sim.ap.pos
+    assert sim.ap.home_ned_m == sim.ap.position_ned_m
 
 
 def test_commands_for_other_systems_ignored(sim: Sim) -> None:

@@ -112,7 +112,10 @@ class Companions:
             while k < self.frames and not self.stop.is_set():
 
                 def decide(scan: ScanReport) -> BeaconArgs:
-                    pos, vel = self.fleet.pos[i], self.fleet.vel[i]  # own telemetry: truth
+                    pos, vel = (
+                        self.fleet.position_ned_m[i],
+                        self.fleet.velocity_ned_m_s[i],
+                    )  # own telemetry: truth
                     obs = know.observation(scan, pos, vel)
                     return BeaconArgs.from_action(pol.act(obs))
 
@@ -146,16 +149,16 @@ def lockstep_mission(sc: Scenario, seed: int = 5) -> tuple[list[FrameRecord], di
         deadline = time.monotonic() + 25.0
         while not fleet.radio.started:  # step by step: stop exactly at the episode start
             assert fleet.tick()
-            assert fleet.t < 60.0, "the vehicles never reached the mission altitude"
-        assert fleet.radio.start_time_s == fleet.t
-        info["start_s"] = fleet.t
-        info["start_alt_m"] = float(-fleet.pos[:, 2].max())
+            assert fleet.time_s < 60.0, "the vehicles never reached the mission altitude"
+        assert fleet.radio.start_time_s == fleet.time_s
+        info["start_s"] = fleet.time_s
+        info["start_alt_m"] = float(-fleet.position_ned_m[:, 2].max())
         ticks0 = fleet.stats.ticks
         while not fleet.radio.done:  # each call: wait for the beacons, then one frame of time
             assert time.monotonic() < deadline, "lockstep mission did not finish"
             fleet.run_for(sc.time.dt_frame_s, radio_wait_s=2.0)
         info["ticks"] = fleet.stats.ticks - ticks0
-        info["end_s"] = fleet.t
+        info["end_s"] = fleet.time_s
         info["missed"] = fleet.radio.endpoint.stats.missed_beacons
         comps.join()
         records = list(fleet.radio.records)
@@ -235,8 +238,8 @@ def test_lockstep_run_for_returns_early_while_a_frame_is_held(tmp_path: Path) ->
         assert fleet.run_for(0.5) == pytest.approx(0.5)  # no episode yet: time runs freely
         radio.start_episode()
         assert fleet.held
-        t = fleet.t
-        assert fleet.run_for(2.0) == 0.0 and fleet.t == t  # frame 0 waits for beacons
+        t = fleet.time_s
+        assert fleet.run_for(2.0) == 0.0 and fleet.time_s == t  # frame 0 waits for beacons
         t0 = time.monotonic()
         assert not fleet.await_radio(0.2)  # bounded wait, still held
         assert 0.15 < time.monotonic() - t0 < 2.0
@@ -277,7 +280,7 @@ def test_realtime_fleet_hosts_radio() -> None:
 
     def body() -> None:
         try:
-            fleet.run_realtime(ScaledClock(2.5, start_s=fleet.t), stop.is_set)
+            fleet.run_realtime(ScaledClock(2.5, start_s=fleet.time_s), stop.is_set)
         except BaseException as exc:
             errors.append(exc)
 
@@ -289,7 +292,7 @@ def test_realtime_fleet_hosts_radio() -> None:
         deadline = time.monotonic() + 20.0
         while not radio.done and time.monotonic() < deadline and th.is_alive():
             time.sleep(0.05)
-        assert radio.done, f"realtime mission did not finish (t = {fleet.t:.1f})"
+        assert radio.done, f"realtime mission did not finish (t = {fleet.time_s:.1f})"
         comps.join()
     finally:
         comps.stop.set()
@@ -451,7 +454,7 @@ def test_takeoff_helper_reaches_loiter() -> None:
         take_off(fleet)
         fleet.run_for(12.0)
         assert all(ap.mode is Px4Mode.AUTO_LOITER and ap.in_air for ap in fleet.autopilots)
-        assert np.allclose(-fleet.pos[:, 2], ALTITUDE_M, atol=1.0)  # demo has wind
+        assert np.allclose(-fleet.position_ned_m[:, 2], ALTITUDE_M, atol=1.0)  # demo has wind
     finally:
         fleet.close()
 

@@ -292,7 +292,7 @@ def test_realtime_loop_slips_instead_of_bursting_after_a_stall() -> None:
     stalled = {"done": False}
 
     def on_tick(f: Fleet) -> None:
-        if not stalled["done"] and f.t > 1.0:
+        if not stalled["done"] and f.time_s > 1.0:
             stalled["done"] = True
             _time.sleep(0.5)  # the machine stops serving the fleet for a moment
 
@@ -303,5 +303,5 @@ def test_realtime_loop_slips_instead_of_bursting_after_a_stall() -> None:
     finally:
         fleet.close()
     assert fleet.stats.slipped_s > 4.0  # the stall's 5 simulated seconds were let go
-    assert fleet.t < 10.0 - 4.0  # ... instead of being run in a burst
+    assert fleet.time_s < 10.0 - 4.0  # ... instead of being run in a burst
     assert fleet.stats.max_lag_s > MAX_CATCH_UP_S

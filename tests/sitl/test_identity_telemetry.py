@@ -60,7 +60,9 @@ def test_position_matches_geodesy_and_start(sim: Sim) -> None:
     from sitl.model.geodesy import ned_to_geodetic
 
     gp = sim.wait("GLOBAL_POSITION_INT")
-    lat, lon, _alt = ned_to_geodetic(sim.ap.pos[0], sim.ap.pos[1], 0.0, sim.scenario.area.home)
+    lat, lon, _alt = ned_to_geodetic(
+        sim.ap.position_ned_m[0], sim.ap.position_ned_m[1], 0.0, sim.scenario.area.home
+    )
     assert abs(gp.lat / 1e7 - lat) < 1e-6 and abs(gp.lon / 1e7 - lon) < 1e-6
     assert gp.relative_alt == 0
     lp = sim.wait("LOCAL_POSITION_NED")
@@ -154,7 +156,7 @@ def test_each_vehicle_of_a_fleet_is_its_own_system() -> None:
     s = Sim(make_scenario(count=3))
     try:
         assert [ap.sysid for ap in s.fleet.autopilots] == [1, 2, 3]
-        starts = {ap.origin for ap in s.fleet.autopilots}
+        starts = {ap.origin_ned_m for ap in s.fleet.autopilots}
         assert len(starts) == 3
     finally:
         s.close()

@@ -54,7 +54,7 @@ def fly(scalar_max: int, monkeypatch: pytest.MonkeyPatch) -> tuple[np.ndarray, n
             ap.arm(force=True)
             ap.takeoff(ap.area_home.alt_m + 8.0 + 2.0 * k, math.nan, math.nan)
         fleet.run_for(15.0)
-        return fleet.pos.copy(), fleet.vel.copy()
+        return fleet.position_ned_m.copy(), fleet.velocity_ned_m_s.copy()
     finally:
         fleet.close()
 

@@ -83,12 +83,12 @@ def test_time_waits_for_every_expected_companion(rig: HubRig) -> None:
     a, b = rig.client(), rig.client()
     assert t_of(ask(a, "hello 0")) == 0.0
     assert ask(a, "wait 1.0", timeout_s=0.3) is None  # companion 1 has not come
-    assert rig.fleet.t == 0.0
+    assert rig.fleet.time_s == 0.0
     assert t_of(ask(b, "hello 1")) == 0.0
     b.send(b"wait 1.0")
     woken = [t_of(reply(a)), t_of(reply(b))]
     # woken by the first telemetry (a heartbeat at the first step), not at 1.0
-    assert woken[0] == woken[1] == pytest.approx(rig.fleet.dt)
+    assert woken[0] == woken[1] == pytest.approx(rig.fleet.physics_step_s)
 
 
 def sleeper(s: socket.socket, stop: threading.Event) -> threading.Thread:
@@ -120,7 +120,7 @@ def test_a_wait_ends_at_its_time_or_when_something_arrives(rig: HubRig) -> None:
             t = t_new
         # "wait U" with U in the past still lasts one physics step
         t_new = t_of(ask(a, f"wait {t - 1.0!r}"))
-        assert t_new == pytest.approx(t + rig.fleet.dt)
+        assert t_new == pytest.approx(t + rig.fleet.physics_step_s)
     finally:
         stop.set()
         th.join(2)
@@ -181,7 +181,7 @@ def test_lockstep_clock_runs_on_the_fleets_time() -> None:
                 before = clock.now()
                 clock.wait(0.25)
                 assert before < clock.now() <= before + 0.25 + 1e-9
-            assert r.fleet.t == clock.now() and woke[-1] == clock.now()
+            assert r.fleet.time_s == clock.now() and woke[-1] == clock.now()
         r.thread.join(0.2)
         assert r.hub.stats.dropped == [(0, "left")]
     finally:

@@ -107,7 +107,7 @@ async def fly(rt: RealtimeFleet) -> None:
         assert ap.mode.name != "OFFBOARD"
 
         # a 4-waypoint square mission flown to completion
-        o = ap.origin
+        o = ap.origin_ned_m
         area_home = rt.fleet.scenario.area.home
         corners = [(0, 0), (25, 0), (25, 25), (0, 25)]
         items = []

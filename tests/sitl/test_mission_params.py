@@ -73,7 +73,7 @@ def download(sim: Sim, mission_type: int = 0) -> list:
 
 
 def square(sim: Sim, side: float = 30.0, alt: float = 10.0) -> list[tuple]:
-    n0, e0 = sim.ap.origin[0], sim.ap.origin[1]
+    n0, e0 = sim.ap.origin_ned_m[0], sim.ap.origin_ned_m[1]
     pts = [(n0 + side, e0), (n0 + side, e0 + side), (n0, e0 + side), (n0, e0)]
     return [wp_item(sim, i, n, e, alt) for i, (n, e) in enumerate(pts)]
 
@@ -149,7 +149,7 @@ def test_upload_timeout_retries_then_cancels(sim: Sim) -> None:
 
 def test_fly_mission_with_speed_loiter_jump_and_rtl(sim: Sim) -> None:
     sim.set_param("RTL_RETURN_ALT", 10.0)
-    n0, e0 = sim.ap.origin[0], sim.ap.origin[1]
+    n0, e0 = sim.ap.origin_ned_m[0], sim.ap.origin_ned_m[1]
     items = [
         wp_item(sim, 0, n0, e0, 10.0, command=M.MAV_CMD_NAV_TAKEOFF),
         do_item(1, M.MAV_CMD_DO_CHANGE_SPEED, 1, 8.0),
@@ -163,15 +163,15 @@ def test_fly_mission_with_speed_loiter_jump_and_rtl(sim: Sim) -> None:
     assert sim.command(M.MAV_CMD_MISSION_START, 0, 0).result == 0
     assert sim.ap.mode.name == "AUTO_MISSION"
     sim.wait("MISSION_ITEM_REACHED", lambda m: m.seq == 0, timeout_s=20)
-    sim.until(lambda: sim.ap.mission.speed == 8.0, 5)
-    sim.until(lambda: math.hypot(*sim.ap.vel[:2]) > 7.5, 20)
+    sim.until(lambda: sim.ap.mission.speed_m_s == 8.0, 5)
+    sim.until(lambda: math.hypot(*sim.ap.velocity_ned_m_s[:2]) > 7.5, 20)
     reached = []
     sim.until(lambda: sim.ap.mode.name == "AUTO_RTL", 120)
     reached = [m.seq for m in sim.msgs if m.get_type() == "MISSION_ITEM_REACHED"]
     assert reached.count(3) == 2  # DO_JUMP repeated the loop once
     assert 5 in reached
     sim.until(lambda: not sim.ap.armed, 120)
-    assert math.hypot(sim.ap.pos[0] - n0, sim.ap.pos[1] - e0) < 1.0
+    assert math.hypot(sim.ap.position_ned_m[0] - n0, sim.ap.position_ned_m[1] - e0) < 1.0
 
 
 def test_mission_from_ground_without_takeoff_item_and_completion(sim: Sim) -> None:

@@ -65,7 +65,7 @@ def test_pause_continue_and_replace_plan_in_flight(sim: Sim) -> None:
     assert sim.ap.mode.name == "AUTO_LOITER"
     assert sim.ap.mission.state == M.MISSION_STATE_PAUSED
     sim.step(3.0)
-    speed = math.hypot(*sim.ap.vel[:2])
+    speed = math.hypot(*sim.ap.velocity_ned_m_s[:2])
     assert speed < 0.2  # holding
     assert sim.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 1).result == 0
     assert sim.ap.mode.name == "AUTO_MISSION"
@@ -142,7 +142,7 @@ def test_jump_loop_without_navigation_does_not_hang(sim: Sim) -> None:
 def test_many_waypoints_at_one_spot_one_per_step(sim: Sim) -> None:
     from test_mission_params import wp_item
 
-    o = sim.ap.origin
+    o = sim.ap.origin_ned_m
     items = [wp_item(sim, i, o[0], o[1], 5.0) for i in range(1500)]
     assert upload(sim, items).type == M.MAV_MISSION_ACCEPTED
     sim.fly_to_altitude(5.0)

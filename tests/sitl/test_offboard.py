@@ -92,7 +92,7 @@ def test_velocity_only_reaches_commanded_velocity(
 ) -> None:
     enter_offboard(flying, mask=VEL, vx=vx, vy=vy, vz=vz)
     stream(flying, 3.0, mask=VEL, vx=vx, vy=vy, vz=vz)
-    v = flying.ap.vel
+    v = flying.ap.velocity_ned_m_s
     assert abs(v[0] - vx) < 0.05 and abs(v[1] - vy) < 0.05 and abs(v[2] - vz) < 0.05
     flying.clear()
     pt = flying.wait("POSITION_TARGET_LOCAL_NED")
@@ -114,39 +114,39 @@ def test_position_with_velocity_feed_forward(flying: Sim) -> None:
     # Track a moving target x(t) = x0 + 2 t with the matching feed-forward: no lag error.
     x0 = flying.local_pos()[0]
     enter_offboard(flying, mask=POS_VEL, x=x0, y=0, z=-10, vx=0)
-    t0 = flying.fleet.t
+    t0 = flying.fleet.time_s
     for _ in range(200):
-        t = flying.fleet.t - t0
+        t = flying.fleet.time_s - t0
         send_sp(flying, POS_VEL, x=x0 + 2.0 * t, y=0, z=-10, vx=2.0)
         flying.step(0.05)
-    t = flying.fleet.t - t0
+    t = flying.fleet.time_s - t0
     x = flying.local_pos()[0]
     assert abs(x - (x0 + 2.0 * t)) < 0.2
-    assert abs(flying.ap.vel[0] - 2.0) < 0.05
+    assert abs(flying.ap.velocity_ned_m_s[0] - 2.0) < 0.05
 
 
 def test_yaw_and_yaw_rate_bits(flying: Sim) -> None:
     enter_offboard(flying, mask=VEL_YAW, yaw=math.radians(90))
     stream(flying, 4.0, mask=VEL_YAW, yaw=math.radians(90))
-    assert abs(flying.ap.yaw - math.radians(90)) < 0.02
+    assert abs(flying.ap.yaw_rad - math.radians(90)) < 0.02
     flying.clear()
     att = flying.wait("ATTITUDE")
     assert abs(att.yaw - math.radians(90)) < 0.05
     rate_mask = VEL & ~2048 | 1024  # yaw ignored, yaw rate used
     stream(flying, 1.0, mask=rate_mask, yaw_rate=math.radians(-20))
-    assert abs(flying.ap.yaw - math.radians(70)) < 0.05
+    assert abs(flying.ap.yaw_rad - math.radians(70)) < 0.05
     # both ignored: yaw holds
     stream(flying, 1.0, mask=VEL)
-    y = flying.ap.yaw
+    y = flying.ap.yaw_rad
     stream(flying, 1.0, mask=VEL)
-    assert abs(flying.ap.yaw - y) < 1e-9
+    assert abs(flying.ap.yaw_rad - y) < 1e-9
 
 
 def test_body_ned_velocity_is_rotated_by_yaw(flying: Sim) -> None:
     enter_offboard(flying, mask=VEL_YAW, yaw=math.radians(90))
     stream(flying, 4.0, mask=VEL_YAW, yaw=math.radians(90))
     stream(flying, 3.0, mask=VEL_YAW, frame=M.MAV_FRAME_BODY_NED, vx=2.0, yaw=math.radians(90))
-    v = flying.ap.vel
+    v = flying.ap.velocity_ned_m_s
     assert abs(v[0]) < 0.1 and abs(v[1] - 2.0) < 0.1  # forward = east at yaw 90 deg
 
 
@@ -155,7 +155,7 @@ def test_offset_frames(flying: Sim) -> None:
     enter_offboard(flying, mask=POS, x=start[0], y=start[1], z=-10)
     send_sp(flying, POS, frame=M.MAV_FRAME_LOCAL_OFFSET_NED, x=5, y=0, z=0)
     flying.step(0.02)
-    tgt = flying.ap.setpoint.pos
+    tgt = flying.ap.setpoint.position_ned_m
     for _ in range(200):  # keep the stream alive with the same absolute target
         flying.mav.set_position_target_local_ned_send(
             0,
@@ -163,8 +163,8 @@ def test_offset_frames(flying: Sim) -> None:
             1,
             M.MAV_FRAME_LOCAL_NED,
             POS,
-            tgt[0] - flying.ap.origin[0],
-            tgt[1] - flying.ap.origin[1],
+            tgt[0] - flying.ap.origin_ned_m[0],
+            tgt[1] - flying.ap.origin_ned_m[1],
             tgt[2],
             0,
             0,
@@ -178,11 +178,11 @@ def test_offset_frames(flying: Sim) -> None:
         flying.step(0.05)
     x, y, _ = flying.local_pos()
     assert abs(x - (start[0] + 5)) < 0.3 and abs(y - start[1]) < 0.3
-    yaw = flying.ap.yaw
+    yaw = flying.ap.yaw_rad
     send_sp(flying, POS, frame=M.MAV_FRAME_BODY_OFFSET_NED, x=4, y=0, z=0)
     flying.step(0.02)
-    sp = flying.ap.setpoint.pos
-    p = flying.ap.pos
+    sp = flying.ap.setpoint.position_ned_m
+    p = flying.ap.position_ned_m
     assert abs((sp[0] - p[0]) - 4 * math.cos(yaw)) < 0.1
     assert abs((sp[1] - p[1]) - 4 * math.sin(yaw)) < 0.1
 
@@ -191,7 +191,7 @@ def test_global_int_setpoint(flying: Sim) -> None:
     from sitl.model.geodesy import ned_to_geodetic
 
     enter_offboard(flying, mask=POS, x=flying.local_pos()[0], y=flying.local_pos()[1], z=-10)
-    n, e = flying.ap.pos[0] + 15, flying.ap.pos[1] + 10
+    n, e = flying.ap.position_ned_m[0] + 15, flying.ap.position_ned_m[1] + 10
     lat, lon, _ = ned_to_geodetic(n, e, 0, flying.scenario.area.home)
     for _ in range(400):
         flying.mav.set_position_target_global_int_send(
@@ -213,7 +213,7 @@ def test_global_int_setpoint(flying: Sim) -> None:
             0,
         )
         flying.step(0.05)
-    assert math.hypot(flying.ap.pos[0] - n, flying.ap.pos[1] - e) < 0.3
+    assert math.hypot(flying.ap.position_ned_m[0] - n, flying.ap.position_ned_m[1] - e) < 0.3
     assert abs(flying.ap.height_m - 14.0) < 0.3
 
 
@@ -234,7 +234,7 @@ def test_non_finite_setpoints_rejected_not_applied(flying: Sim, bad: float) -> N
     # NaN in a field the mask ignores is fine
     send_sp(flying, VEL, x=math.nan, y=math.nan, z=math.nan, vx=1.5)
     flying.step(0.05)
-    assert flying.ap.setpoint is not before and flying.ap.setpoint.vel[0] == 1.5
+    assert flying.ap.setpoint is not before and flying.ap.setpoint.velocity_ned_m_s[0] == 1.5
 
 
 def test_unsupported_frame_and_accel_only_reported(flying: Sim) -> None:
@@ -249,7 +249,7 @@ def test_over_limit_velocity_clamped_and_reported(flying: Sim) -> None:
     flying.set_param("MPC_XY_VEL_MAX", 8.0)
     enter_offboard(flying, mask=VEL, vx=1000.0)
     stream(flying, 6.0, mask=VEL, vx=1000.0, vz=-50)
-    v = flying.ap.vel
+    v = flying.ap.velocity_ned_m_s
     assert abs(math.hypot(v[0], v[1]) - 8.0) < 0.05
     assert flying.ep.status.clamped_setpoints > 0
     assert any("clamped" in t for t in flying.texts())
@@ -262,16 +262,18 @@ def test_offboard_loss_failsafe_hold_then_return(flying: Sim) -> None:
     flying.set_param("RTL_RETURN_ALT", 10.0)
     enter_offboard(flying, mask=POS, x=10, y=0, z=-10)
     stream(flying, 5.0, mask=POS, x=10, y=0, z=-10)
-    t_last = flying.fleet.t
+    t_last = flying.fleet.time_s
     flying.until(lambda: flying.ap.mode.name == "AUTO_LOITER", 2.0, step_s=0.01)
-    assert 0.9 <= flying.fleet.t - t_last <= 1.1  # COM_OF_LOSS_T
+    assert 0.9 <= flying.fleet.time_s - t_last <= 1.1  # COM_OF_LOSS_T
     flying.clear()
     hb = flying.wait("HEARTBEAT")
     assert hb.system_status == M.MAV_STATE_CRITICAL
     flying.until(lambda: flying.ap.mode.name == "AUTO_RTL", 6.0, step_s=0.05)
-    assert 4.9 <= flying.fleet.t - t_last - 1.0 <= 5.2  # COM_FAIL_ACT_T
+    assert 4.9 <= flying.fleet.time_s - t_last - 1.0 <= 5.2  # COM_FAIL_ACT_T
     flying.until(lambda: not flying.ap.armed, 60)
-    assert math.hypot(*(flying.ap.pos[i] - flying.ap.home[i] for i in range(2))) < 1.0
+    assert (
+        math.hypot(*(flying.ap.position_ned_m[i] - flying.ap.home_ned_m[i] for i in range(2))) < 1.0
+    )
 
 
 def test_offboard_resumes_when_stream_returns_during_hold(flying: Sim) -> None:

@@ -24,7 +24,7 @@ def fly_mission(realtime, speedup: float) -> np.ndarray:
     )
     try:
         assert c.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
-        o = ap.origin
+        o = ap.origin_ned_m
         pts = [(o[0] + 15, o[1]), (o[0] + 15, o[1] + 10)]
         c.mav.mission_count_send(1, 1, len(pts), 0)
         for _ in pts:

@@ -89,20 +89,24 @@ def _sp(frame: int, mask: int, **f: float) -> mav.MAVLink_set_position_target_lo
 def test_parse_local_masks_and_frames() -> None:
     origin, cur = (100.0, 200.0, 0.0), (110.0, 190.0, -10.0)
     sp = parse_local(_sp(1, 3576, x=1, y=2, z=-3), origin, cur, 0.0)
-    assert sp.pos == (101.0, 202.0, -3.0) and sp.vel == (None, None, None)
+    assert sp.position_ned_m == (101.0, 202.0, -3.0) and sp.velocity_ned_m_s == (None, None, None)
     sp = parse_local(_sp(1, 3527, vx=1, vy=2, vz=3), origin, cur, 0.0)
-    assert sp.pos == (None, None, None) and sp.vel == (1.0, 2.0, 3.0)
+    assert sp.position_ned_m == (None, None, None) and sp.velocity_ned_m_s == (1.0, 2.0, 3.0)
     sp = parse_local(_sp(7, 3576, x=1, y=0, z=0), origin, cur, 0.0)
-    assert sp.pos == (111.0, 190.0, -10.0)
+    assert sp.position_ned_m == (111.0, 190.0, -10.0)
     sp = parse_local(_sp(9, 3576, x=1, y=0, z=0), origin, cur, math.pi / 2)
-    assert sp.pos[0] == pytest.approx(110.0) and sp.pos[1] == pytest.approx(191.0)
+    assert sp.position_ned_m[0] == pytest.approx(110.0) and sp.position_ned_m[1] == pytest.approx(
+        191.0
+    )
     sp = parse_local(_sp(8, 3527, vx=2), origin, cur, math.pi / 2)
-    assert sp.vel[0] == pytest.approx(0.0, abs=1e-12) and sp.vel[1] == pytest.approx(2.0)
+    assert sp.velocity_ned_m_s[0] == pytest.approx(0.0, abs=1e-12) and sp.velocity_ned_m_s[
+        1
+    ] == pytest.approx(2.0)
     # velocity on x/y, position on z (per-axis mixing)
     sp = parse_local(
         _sp(1, (1 | 2) | 32 | 64 | 128 | 256 | 1024 | 2048, vx=1, vy=1, z=-5), origin, cur, 0.0
     )
-    assert sp.pos == (None, None, -5.0) and sp.vel == (1.0, 1.0, None)
+    assert sp.position_ned_m == (None, None, -5.0) and sp.velocity_ned_m_s == (1.0, 1.0, None)
     with pytest.raises(SetpointError):
         parse_local(_sp(1, 3527, vx=math.nan), origin, cur, 0.0)
     with pytest.raises(SetpointError):
