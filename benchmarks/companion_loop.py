@@ -183,7 +183,7 @@ def latency(scenario: str, speedup: float, policy: str, tmp: Path) -> dict[str, 
     taken: set[int] = set()
     api, gcs, radio = free_udp_block(n, taken), free_udp_block(1, taken), free_udp_block(n, taken)
     # start the episode once every companion is in control, where the fleet offers that
-    from sitl.fleet_radio import EPISODE_STARTS
+    from sitl.episode_start import EPISODE_STARTS
 
     start = ["--radio-start", "offboard"] if "offboard" in EPISODE_STARTS else []
     fleet_log = (tmp / "fleet.log").open("wb")

@@ -4,13 +4,13 @@
 (sitl/radio/, docs/radio.md) over the fleet's ground truth: its provider hands the
 radio copies of `fleet.position_ned_m` / `fleet.velocity_ned_m_s` (area-frame NED), its
 clock is the fleet's simulated time, and the fleet polls its sockets and ticks it every
-physics step.
+physics step. The radio reads its fleet through `RadioHost`, never `sitl.fleet` itself.
 
-Episode start (`FleetRadioConfig.start`): `"airborne"` (default) starts it after the first
-physics step at which every vehicle is in the air within `altitude_tolerance_m` of the
-scenario's `fleet.altitude_m`; `"now"` when the fleet is created; `"manual"` only through
-`FleetRadio.start_episode()`. The seed is `FleetRadioConfig.seed` (default: the
-scenario's `run.seed`).
+Episode start (`FleetRadioConfig.start`, sitl.episode_start): `"airborne"` (default) once
+every vehicle is in the air within `altitude_tolerance_m` of the scenario's
+`fleet.altitude_m`, `"offboard"` also in OFFBOARD; `"now"` when the fleet is created;
+`"manual"` only through `FleetRadio.start_episode()`. The seed is `FleetRadioConfig.seed`
+(default: the scenario's `run.seed`).
 
 Lockstep (`FleetRadioConfig.lockstep`, for `Fleet.tick` / `Fleet.run_for`): while the radio
 holds a frame (some UAV has not beaconed) the fleet's time does not move; `run_for`
@@ -18,37 +18,39 @@ returns early then (see `Fleet.run_for`, `Fleet.await_radio`). Real time
 (`lockstep=False`, for `Fleet.run_realtime`): frames also resolve when the beacon window
 closes, and time never waits.
 
-The frame records (`FrameRecord`: frame, time_s, action, FrameResult, beaconed) are
-written as JSON lines, atomically (`write_records` / `read_records`), so that a mission
-orchestrator in another process can compute the metrics.
+The frame records are written as JSON lines (sitl.records) when the episode ends and at
+close, if `FleetRadioConfig.records_path` is set.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Protocol
 
-import numpy as np
-
-from scenarios.files import atomic_write
+from scenarios.schema import Scenario
+from sitl.episode_start import EPISODE_STARTS, EpisodeStart, EpisodeStartRule, FleetView
 from sitl.model.arrays import FloatArray
-from sitl.model.interface import Action
-from sitl.model.world import FrameResult
 from sitl.radio.endpoint import DEFAULT_BASE_PORT, RadioConfig, RadioEndpoint
 from sitl.radio.frames import DEFAULT_WINDOW_FRACTION, FrameRecord, RadioStats
+from sitl.records import write_records
 
-if TYPE_CHECKING:
-    from sitl.fleet import Fleet
 
-EpisodeStart = Literal["airborne", "offboard", "now", "manual"]
-EPISODE_STARTS: tuple[EpisodeStart, ...] = ("airborne", "offboard", "now", "manual")
-OFFBOARD_SETTLE_S = 2.0
-"""'offboard' start: how long every vehicle must have been in OFFBOARD (simulated seconds),
-so that the last companion to take control has seen it in a heartbeat (1 Hz) and is waiting
-for the first scan."""
+class RadioHost(FleetView, Protocol):
+    """What the hosted radio reads of its fleet (a `Fleet`): the episode-start view, plus
+    the scenario, the physics step and the velocities."""
+
+    @property
+    def scenario(self) -> Scenario: ...
+
+    @property
+    def physics_step_s(self) -> float: ...
+
+    @property
+    def velocity_ned_m_s(self) -> FloatArray:
+        """(vehicles, 3), the area's NED frame."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -98,10 +100,13 @@ class FleetTime:
 class FleetRadio:
     """The fleet's radio endpoint and its episode (created by Fleet; drive it through Fleet)."""
 
-    def __init__(self, fleet: Fleet, config: FleetRadioConfig) -> None:
+    def __init__(self, fleet: RadioHost, config: FleetRadioConfig) -> None:
         self.fleet = fleet
         self.config = config
         self.clock = FleetTime(lambda: fleet.time_s, fleet.physics_step_s)
+        self.start_rule = EpisodeStartRule(
+            fleet, config.start, fleet.scenario.fleet.altitude_m - config.altitude_tolerance_m
+        )
         self.endpoint = RadioEndpoint(
             fleet.scenario,
             self.provider,
@@ -118,7 +123,6 @@ class FleetRadio:
         self.start_time_s: float | None = None
         """The fleet's time when the episode started."""
         self._written_done = False
-        self._offboard_since: float | None = None
         self.closed = False
 
     # ------------------------------------------------------------- public
@@ -169,29 +173,7 @@ class FleetRadio:
     def _present(self) -> list[int]:
         """The UAVs that still have a companion (all of them unless some were set absent)."""
         absent = self.endpoint.engine.absent
-        return [k for k in range(self.fleet.n) if k not in absent]
-
-    def under_control(self) -> bool:
-        """Airborne, and every vehicle in OFFBOARD for at least OFFBOARD_SETTLE_S (vehicles
-        whose companion is gone do not count)."""
-        from mavproto.px4_modes import Px4Mode
-
-        aps = self.fleet.autopilots
-        if not (self.airborne() and all(aps[k].mode is Px4Mode.OFFBOARD for k in self._present())):
-            self._offboard_since = None
-            return False
-        if self._offboard_since is None:
-            self._offboard_since = self.fleet.time_s
-        return self.fleet.time_s - self._offboard_since >= OFFBOARD_SETTLE_S
-
-    def airborne(self) -> bool:
-        """Every vehicle in the air at (nearly) the mission altitude (vehicles whose companion
-        is gone do not count)."""
-        alt = self.fleet.scenario.fleet.altitude_m - self.config.altitude_tolerance_m
-        present = self._present()
-        if not present or not all(self.fleet.autopilots[k].in_air for k in present):
-            return False
-        return bool(np.all(-self.fleet.position_ned_m[present, 2] >= alt))
+        return [k for k in range(len(self.fleet.autopilots)) if k not in absent]
 
     def poll(self) -> int:
         return self.endpoint.poll()
@@ -203,12 +185,8 @@ class FleetRadio:
     def after_step(self) -> None:
         """Every physics step: the automatic episode start, the radio's deadlines, the records
         when the episode ends."""
-        if not self.started:
-            start = self.config.start
-            if (start == "airborne" and self.airborne()) or (
-                start == "offboard" and self.under_control()
-            ):
-                self.start_episode()
+        if not self.started and self.start_rule.due(self._present()):
+            self.start_episode()
         self.endpoint.tick()
         if self.done and not self._written_done and self.config.records_path is not None:
             self._written_done = True
@@ -226,50 +204,3 @@ class FleetRadio:
         self.endpoint.close()
         if self.config.records_path is not None:
             self.write_records(self.config.records_path)
-
-
-# ------------------------------------------------------------------ records
-def record_to_dict(rec: FrameRecord) -> dict[str, Any]:
-    """One frame record as JSON-able data, the batch dimension (1) dropped."""
-    return {
-        "frame": rec.frame,
-        "time_s": rec.time_s,
-        "beaconed": list(rec.beaconed),
-        "action": {f.name: getattr(rec.action, f.name)[0].tolist() for f in fields(Action)},
-        "result": {f.name: getattr(rec.result, f.name)[0].tolist() for f in fields(FrameResult)},
-    }
-
-
-def _array(value: Any) -> np.ndarray:
-    a = np.asarray(value)
-    if a.dtype.kind in "iub":
-        return a.astype(np.int64)[None]
-    return a.astype(np.float64)[None]
-
-
-def record_from_dict(data: dict[str, Any]) -> FrameRecord:
-    """The inverse of record_to_dict (arrays shaped (1, ...) again, int64 / float64)."""
-    act, res = data["action"], data["result"]
-    return FrameRecord(
-        frame=int(data["frame"]),
-        time_s=float(data["time_s"]),
-        action=Action(**{f.name: _array(act[f.name]) for f in fields(Action)}),
-        result=FrameResult(**{f.name: _array(res[f.name]) for f in fields(FrameResult)}),
-        beaconed=tuple(bool(b) for b in data["beaconed"]),
-    )
-
-
-def write_records(path: str | Path, records: list[FrameRecord]) -> None:
-    """JSON lines, one frame record per line, written to a temp file and renamed into place
-    (a reader never sees a partial file). Non-finite floats as Python's json writes them."""
-
-    def write(fh: Any) -> None:
-        for rec in records:
-            fh.write(json.dumps(record_to_dict(rec)) + "\n")
-
-    atomic_write(path, write)
-
-
-def read_records(path: str | Path) -> list[FrameRecord]:
-    with Path(path).open(encoding="utf-8") as fh:
-        return [record_from_dict(json.loads(line)) for line in fh if line.strip()]

@@ -204,3 +204,82 @@ def test_no_environment_switches() -> None:
     for p in SOURCES:
         text = p.read_text()
         assert "os.environ" not in text and "getenv" not in text, p.relative_to(ROOT)
+
+
+def module_level_imports(path: Path) -> set[str]:
+    """Our modules that importing `path` imports: its module-level import statements
+    (TYPE_CHECKING blocks and class bodies included), not the lazy ones inside functions."""
+    modules = {module_name(p) for p in SOURCES}
+
+    def ours_named(name: str) -> str | None:
+        parts = name.split(".")
+        for end in range(len(parts), 0, -1):
+            if ".".join(parts[:end]) in modules:
+                return ".".join(parts[:end])
+        return None
+
+    own = module_name(path)
+    package = own if path.name == "__init__.py" else own.rpartition(".")[0]
+    found: set[str | None] = set()
+
+    def visit(node: ast.AST) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda):
+                continue
+            if isinstance(child, ast.Import):
+                found.update(ours_named(a.name) for a in child.names)
+            elif isinstance(child, ast.ImportFrom):
+                base = child.module or ""
+                if child.level:
+                    up = package.split(".")[: len(package.split(".")) - child.level + 1]
+                    base = ".".join(up + ([child.module] if child.module else []))
+                for alias in child.names:  # a submodule, or a name in the module
+                    found.add(ours_named(f"{base}.{alias.name}") or ours_named(base))
+            visit(child)
+
+    visit(ast.parse(path.read_text(), filename=str(path)))
+    return {m for m in found if m is not None and m != own}
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    cycles: list[list[str]] = []
+
+    def connect(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                connect(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            connect(v)
+    return cycles
+
+
+def test_no_import_cycles() -> None:
+    """No module of ours imports (at module level, TYPE_CHECKING included) a module that
+    imports it back, directly or through others."""
+    graph = {module_name(p): module_level_imports(p) for p in SOURCES}
+    cycles = import_cycles(graph)
+    described = [", ".join(f"{m} imports {sorted(graph[m] & set(c))}" for m in c) for c in cycles]
+    assert not cycles, "import cycles: " + "; ".join(described)

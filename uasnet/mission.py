@@ -114,7 +114,7 @@ def fly_mission(
     arrivals, fading and harvests. Lockstep: the fleet's time moves only while every
     companion waits (sitl.lockstep), and a companion that exits is dropped from it at once."""
     from policies.evaluate import episode_seeds
-    from sitl.fleet_radio import read_records
+    from sitl.records import read_records
 
     world_seed = episode_seeds(scenario.run.seed if seed is None else seed, 1)[0]
 

@@ -26,10 +26,11 @@ from pymavlink import mavutil
 
 from scenarios.schema import Scenario
 from sitl.clock import ScaledClock
-from sitl.fleet_radio import OFFBOARD_SETTLE_S, write_records
+from sitl.episode_start import OFFBOARD_SETTLE_S
 from sitl.model.arrays import FloatArray
 from sitl.model.geodesy import geodetic_to_ned
 from sitl.radio.endpoint import RadioConfig, RadioEndpoint
+from sitl.records import write_records
 
 PX4_MAIN_MODE_OFFBOARD = 6
 MAX_READS = 512

@@ -21,7 +21,7 @@ import yaml
 
 from policies.evaluate import run_episodes
 from scenarios import load_scenario
-from sitl.fleet_radio import read_records
+from sitl.records import read_records
 from tests.conftest import ROOT
 from tests.helpers import free_udp_block
 

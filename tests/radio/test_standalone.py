@@ -15,9 +15,9 @@ import pytest
 from pymavlink import mavutil
 
 from scenarios import load_scenario
-from sitl.fleet_radio import read_records
 from sitl.model.geodesy import ned_to_geodetic
 from sitl.radio.standalone import TelemetryPositions, pymavlink_url
+from sitl.records import read_records
 from tests.conftest import ROOT
 from tests.helpers import free_udp_block
 

@@ -28,9 +28,10 @@ from policies.runtime.loader import load_policy
 from scenarios import Scenario, load_scenario
 from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig, FleetError
-from sitl.fleet_radio import FleetRadioConfig, read_records, record_to_dict, write_records
+from sitl.fleet_radio import FleetRadioConfig
 from sitl.model.world import FrameResult
 from sitl.radio.frames import FrameRecord
+from sitl.records import read_records, record_to_dict, write_records
 
 ROOT = Path(__file__).resolve().parents[2]
 ALTITUDE_M = 12.0
