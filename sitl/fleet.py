@@ -18,6 +18,7 @@ import selectors
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,17 @@ from scenarios.errors import UserError
 from scenarios.schema import Scenario
 from sitl.clock import Clock
 from sitl.fleet_radio import FleetRadio, FleetRadioConfig
-from sitl.mavlink.autopilot import Autopilot
+from sitl.mavlink.autopilot import (
+    CONTROL_COLUMNS,
+    CONTROL_FEEDFORWARD,
+    CONTROL_MAX_CLIMB,
+    CONTROL_MAX_DESCENT,
+    CONTROL_MAX_HORIZONTAL,
+    CONTROL_TARGET,
+    CONTROL_TRACK,
+    Autopilot,
+    Control,
+)
 from sitl.mavlink.endpoint import COMPID, VehicleEndpoint
 from sitl.mavlink.link import Link, LinkError
 from sitl.mavlink.params import ParamStore, param_specs
@@ -347,22 +358,26 @@ class Fleet:
         return True
 
     def _kinematics(
-        self, controls: list[tuple[float, ...]], noise: np.ndarray | None
+        self, controls: list[Control], noise: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The fleet's physics step, vectorised: each vehicle's control (per-axis position
-        mask, target, feed-forward, horizontal speed cap, climb and sink caps) through the
+        """The fleet's physics step, vectorised: each vehicle's control (per-axis tracking,
+        target, feed-forward, horizontal speed cap, climb and descent caps) through the
         world model's P law, caps and `integrate`."""
-        ctrl = np.array(controls, dtype=np.float64).reshape(self.n, 12)
-        mask, target, ff = ctrl[:, 0:3], ctrl[:, 3:6], ctrl[:, 6:9]
+        ctrl = np.fromiter(
+            chain.from_iterable(controls), dtype=np.float64, count=self.n * CONTROL_COLUMNS
+        ).reshape(self.n, CONTROL_COLUMNS)
+        track, target = ctrl[:, CONTROL_TRACK], ctrl[:, CONTROL_TARGET]
         lim = self.limits
-        aimed = np.where(mask > 0.0, target, self.position_ned_m)
-        v_cmd = position_command(self.position_ned_m, aimed, lim, ff)
-        hcap = ctrl[:, 9]
+        aimed = np.where(track > 0.0, target, self.position_ned_m)
+        v_cmd = position_command(self.position_ned_m, aimed, lim, ctrl[:, CONTROL_FEEDFORWARD])
+        hcap = ctrl[:, CONTROL_MAX_HORIZONTAL]
         h = np.hypot(v_cmd[:, 0], v_cmd[:, 1])
         scale = np.where(h > hcap, hcap / np.maximum(h, 1e-12), 1.0)
         v_cmd[:, 0] *= scale
         v_cmd[:, 1] *= scale
-        v_cmd[:, 2] = np.clip(v_cmd[:, 2], -ctrl[:, 10], ctrl[:, 11])
+        v_cmd[:, 2] = np.clip(
+            v_cmd[:, 2], -ctrl[:, CONTROL_MAX_CLIMB], ctrl[:, CONTROL_MAX_DESCENT]
+        )
         return integrate(
             self.position_ned_m,
             self.velocity_ned_m_s,
@@ -374,7 +389,7 @@ class Fleet:
         )
 
     def _kinematics_scalar(
-        self, controls: list[tuple[float, ...]], noise: np.ndarray | None
+        self, controls: list[Control], noise: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
         """`_kinematics` one vehicle at a time in plain floats (`integrate_one`): the same
         equations, without numpy's per-call overhead, for small fleets."""
@@ -384,18 +399,23 @@ class Fleet:
         nl = noise.tolist() if noise is not None else None
         pos_out, vel_out = [], []
         for k, c in enumerate(controls):
-            p = pl[k]
-            cmd = [kp * ((c[3 + a] if c[a] > 0.0 else p[a]) - p[a]) + c[6 + a] for a in range(3)]
-            h = math.hypot(cmd[0], cmd[1])
-            if h > c[9]:
-                f = c[9] / max(h, 1e-12)
-                cmd[0] *= f
-                cmd[1] *= f
-            cmd[2] = min(max(cmd[2], -c[10]), c[11])
+            n, e, d = pl[k]
+            cmd_n = kp * ((c.target_north_m if c.track_north > 0.0 else n) - n)
+            cmd_e = kp * ((c.target_east_m if c.track_east > 0.0 else e) - e)
+            cmd_d = kp * ((c.target_down_m if c.track_down > 0.0 else d) - d)
+            cmd_n += c.feedforward_north_m_s
+            cmd_e += c.feedforward_east_m_s
+            cmd_d += c.feedforward_down_m_s
+            h, hcap = math.hypot(cmd_n, cmd_e), c.max_horizontal_speed_m_s
+            if h > hcap:
+                f = hcap / max(h, 1e-12)
+                cmd_n *= f
+                cmd_e *= f
+            cmd_d = min(max(cmd_d, -c.max_climb_speed_m_s), c.max_descent_speed_m_s)
             p2, v2 = integrate_one(
-                (p[0], p[1], p[2]),
+                (n, e, d),
                 (vl[k][0], vl[k][1], vl[k][2]),
-                (cmd[0], cmd[1], cmd[2]),
+                (cmd_n, cmd_e, cmd_d),
                 self.physics_step_s,
                 lim,
                 self.wind_sigma_m_sqrt_s,
@@ -405,7 +425,7 @@ class Fleet:
             vel_out.append(v2)
         return np.array(pos_out, dtype=np.float64), np.array(vel_out, dtype=np.float64)
 
-    def _decide(self, k: int) -> tuple[float, ...]:
+    def _decide(self, k: int) -> Control:
         """One vehicle's control target; an internal error makes it hold and report, never
         stops the fleet (strict mode re-raises)."""
         ap = self.autopilots[k]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mav
 
@@ -24,8 +25,36 @@ from sitl.model.geodesy import geodetic_to_ned, ned_to_geodetic
 
 M = mav
 Vec3 = tuple[float, float, float]
-# (mask x, y, z, target x, y, z, feed-forward vx, vy, vz, horizontal cap, up cap, down cap)
-Control = tuple[float, float, float, float, float, float, float, float, float, float, float, float]
+
+
+class Control(NamedTuple):
+    """One vehicle's control target for the next physics step, in the area's NED frame. The
+    fleet turns it into a velocity command (sitl.fleet): per axis the P law towards the
+    target where the axis tracks it, plus the feed-forward velocity, then the caps. A tuple,
+    so that the fleet stacks a fleet's worth into an (n, 12) array (CONTROL_* columns)."""
+
+    track_north: float
+    """1.0: steer to target_north_m on this axis; 0.0: the feed-forward velocity only."""
+    track_east: float
+    track_down: float
+    target_north_m: float
+    target_east_m: float
+    target_down_m: float
+    feedforward_north_m_s: float
+    feedforward_east_m_s: float
+    feedforward_down_m_s: float
+    max_horizontal_speed_m_s: float
+    max_climb_speed_m_s: float
+    max_descent_speed_m_s: float
+
+
+IDLE = Control(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+# the columns of an (n, CONTROL_COLUMNS) array of Controls, in field order
+CONTROL_COLUMNS = len(Control._fields)
+CONTROL_TRACK = slice(0, 3)
+CONTROL_TARGET = slice(3, 6)
+CONTROL_FEEDFORWARD = slice(6, 9)
+CONTROL_MAX_HORIZONTAL, CONTROL_MAX_CLIMB, CONTROL_MAX_DESCENT = 9, 10, 11
 
 IN_AIR_HEIGHT_M = 0.3
 ON_GROUND_HEIGHT_M = 0.05
@@ -102,7 +131,7 @@ class Autopilot:
         self.setpoint_stream_start_s = -math.inf
         self.failsafe_until_s: float | None = None
         self.failsafe_reason = ""
-        self.control: Control = (0.0,) * 12  # type: ignore[assignment]
+        self.control = IDLE
         self.clamped = False
         self.power_w = 0.0
         self._yaw_dt = 0.0
@@ -535,24 +564,14 @@ class Autopilot:
             ff[0] *= hmax / h
             ff[1] *= hmax / h
         ff[2] = min(max(ff[2], -up), dn)
-        return (
-            mask[0],
-            mask[1],
-            mask[2],
-            tgt[0],
-            tgt[1],
-            tgt[2],
-            ff[0],
-            ff[1],
-            ff[2],
-            hmax,
-            up,
-            dn,
+        return Control(
+            mask[0], mask[1], mask[2], tgt[0], tgt[1], tgt[2], ff[0], ff[1], ff[2], hmax, up, dn
         )
 
     # ------------------------------------------------------------ controls
     def _idle_control(self) -> Control:
-        return (0.0, 0.0, 0.0, *self.position_ned_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # type: ignore[return-value]
+        n, e, d = self.position_ned_m
+        return Control(0.0, 0.0, 0.0, n, e, d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def _goto_control(
         self, target: Vec3, hspeed: float | None = None, up: float | None = None
@@ -560,7 +579,7 @@ class Autopilot:
         hmax = self.p("MPC_XY_VEL_MAX")
         hcap = min(hspeed, hmax) if hspeed is not None else hmax
         upc = min(up, self.p("MPC_Z_VEL_MAX_UP")) if up is not None else self.p("MPC_Z_VEL_MAX_UP")
-        return (
+        return Control(
             1.0,
             1.0,
             1.0,
@@ -593,7 +612,7 @@ class Autopilot:
         down = (
             self.p("MPC_Z_VEL_MAX_DN") if h > self.p("MPC_LAND_ALT2") else self.p("MPC_LAND_SPEED")
         )
-        return (
+        return Control(
             1.0,
             1.0,
             0.0,
@@ -720,8 +739,10 @@ class Autopilot:
         elif (
             self.in_air
             and height < ON_GROUND_HEIGHT_M
-            and self.control[8] >= 0.0
-            and (self.control[2] == 0.0 or self.control[5] >= -ON_GROUND_HEIGHT_M)
+            and self.control.feedforward_down_m_s >= 0.0
+            and (
+                self.control.track_down == 0.0 or self.control.target_down_m >= -ON_GROUND_HEIGHT_M
+            )
         ):
             self.in_air = False
             self.landed_since_s = time_s
@@ -746,24 +767,17 @@ class Autopilot:
 
     def _climb_commanded(self) -> bool:
         c = self.control
-        return c[8] < 0.0 or (c[2] == 1.0 and c[5] < self.position_ned_m[2] - 0.05)
+        return c.feedforward_down_m_s < 0.0 or (
+            c.track_down == 1.0 and c.target_down_m < self.position_ned_m[2] - 0.05
+        )
 
     def _compute_control(self) -> Control:
         self.clamped = False
         if not self.armed:
             if self.in_air:  # disarmed in the air: motors off, it comes down
-                return (
-                    0.0,
-                    0.0,
-                    0.0,
-                    *self.position_ned_m,
-                    0.0,
-                    0.0,
-                    self.p("MPC_Z_VEL_MAX_DN"),
-                    0.0,
-                    0.0,
-                    self.p("MPC_Z_VEL_MAX_DN"),
-                )  # type: ignore[return-value]
+                n, e, d = self.position_ned_m
+                sink = self.p("MPC_Z_VEL_MAX_DN")
+                return Control(0.0, 0.0, 0.0, n, e, d, 0.0, 0.0, sink, 0.0, 0.0, sink)
             return self._idle_control()
         m = self.mode
         if m is Px4Mode.OFFBOARD:
@@ -793,8 +807,9 @@ class Autopilot:
             Px4Mode.AUTO_LOITER,
         ):
             c = self.control
-            dn, de = c[3] - self.position_ned_m[0], c[4] - self.position_ned_m[1]
-            if c[0] and math.hypot(dn, de) > 2.0:
+            dn = c.target_north_m - self.position_ned_m[0]
+            de = c.target_east_m - self.position_ned_m[1]
+            if c.track_north and math.hypot(dn, de) > 2.0:
                 want = math.atan2(de, dn)
         if want is not None and math.isfinite(want):
             err = wrap_pi(want - self.yaw_rad)

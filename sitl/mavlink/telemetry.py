@@ -269,10 +269,10 @@ class Telemetry:
         ap = self.ap
         c = ap.control
         mask = 64 | 128 | 256
-        x, y, z = ap.local((c[3], c[4], c[5]))
-        for axis in range(3):
-            if not c[axis]:
-                mask |= (1, 2, 4)[axis]
+        x, y, z = ap.local((c.target_north_m, c.target_east_m, c.target_down_m))
+        for track, ignore_position in ((c.track_north, 1), (c.track_east, 2), (c.track_down, 4)):
+            if not track:
+                mask |= ignore_position
         sp = ap.setpoint if ap.mode is Px4Mode.OFFBOARD else None
         yaw, yaw_rate = ap.yaw_rad, 0.0
         if sp is not None and sp.yaw_rad is None:
@@ -287,9 +287,9 @@ class Telemetry:
             x,
             y,
             z,
-            c[6],
-            c[7],
-            c[8],
+            c.feedforward_north_m_s,
+            c.feedforward_east_m_s,
+            c.feedforward_down_m_s,
             0.0,
             0.0,
             0.0,
