@@ -11,6 +11,7 @@ home) goes to `events`, which the endpoint drains.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -100,6 +101,8 @@ class Autopilot:
         self.area_home = area_home
         self.origin_ned_m: Vec3 = (float(start_ne_m[0]), float(start_ne_m[1]), 0.0)
         self.params = params
+        self.p: Callable[[str], float] = params.__getitem__
+        """A parameter's current value by name (bound once: it is read every physics step)."""
         self.battery_capacity_wh = battery_wh
         self.battery_wh = battery_wh
         self.position_ned_m: Vec3 = self.origin_ned_m
@@ -137,9 +140,6 @@ class Autopilot:
         self._yaw_dt = 0.0
 
     # ------------------------------------------------------------- helpers
-    def p(self, name: str) -> float:
-        return self.params[name]
-
     def text(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
         self.events.append(Event("text", severity, text))
 
