@@ -22,15 +22,18 @@ import signal
 import socket
 import sys
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
 
 from scenarios import load_scenario
 from scenarios.errors import UserError
+from scenarios.schema import Scenario
 from sitl.clock import ScaledClock
 from sitl.control import fault_command
 from sitl.fleet import Fleet, FleetConfig, FleetError
-from sitl.fleet_radio import FleetRadioConfig
+from sitl.fleet_radio import FleetRadio, FleetRadioConfig
 from sitl.lockstep import LockstepHub, bind_control
 
 MAX_LOCKSTEP_STEP_S = 3600.0
@@ -39,7 +42,84 @@ RADIO_WAIT_S = 5.0
 answers `held T` (--radio-wait-s)."""
 
 
-def _config(args: argparse.Namespace, scenario) -> FleetConfig:
+def run(args: argparse.Namespace) -> int:
+    """Serve the fleet until stopped; 0 on a clean stop. A user error raises UserError (or
+    OSError), reported by uasnet.cli."""
+    scenario = load_scenario(args.scenario)
+    speedup = _speedup(args, scenario)
+    _check_arguments(args, scenario.fleet.count)
+    radio = _radio_config(args, scenario.fleet.count)
+    config, fleet = _open_fleet(args, scenario, radio)
+    if args.link_loss > 0:
+        _lose_datagrams(fleet, args.link_loss, scenario.run.seed)
+    stop = threading.Event()
+    with _signals_stop(stop):
+        _serve_until_stopped(fleet, config, args, speedup, stop)
+    _close_writing_records(fleet)
+    print(_summary(fleet, args.records), flush=True)
+    return 0
+
+
+# ------------------------------------------------------------------ arguments
+def _speedup(args: argparse.Namespace, scenario: Scenario) -> float:
+    speedup = args.speedup if args.speedup is not None else scenario.run.speedup
+    if not speedup > 0:
+        raise UserError(f"--speedup must be > 0, got {speedup}")
+    return float(speedup)
+
+
+def _check_arguments(args: argparse.Namespace, fleet_count: int) -> None:
+    """Every option's range and the options that need one another (the radio's: in
+    `_radio_config`)."""
+    _check_ports(args)
+    if not args.radio_wait_s >= 0:
+        raise UserError(f"--radio-wait-s must be >= 0, got {args.radio_wait_s}")
+    if args.records is not None and not args.radio:
+        raise UserError("--records needs --radio")
+    if args.companions is not None:
+        _check_companions(args.companions, args.lockstep, fleet_count)
+    if not 0.0 <= args.link_loss < 1.0:
+        raise UserError(f"--link-loss must be a probability in [0, 1), got {args.link_loss}")
+    if not args.companion_timeout_s > 0:
+        raise UserError(f"--companion-timeout-s must be > 0, got {args.companion_timeout_s}")
+
+
+def _check_ports(args: argparse.Namespace) -> None:
+    for name in ("api_base_port", "gcs_port", "control_port"):
+        port = getattr(args, name)
+        if port is not None and not 1 <= port <= 65535:
+            raise UserError(f"--{name.replace('_', '-')} must be a UDP port (1-65535), got {port}")
+
+
+def _check_companions(companions: int, lockstep: bool, fleet_count: int) -> None:
+    if not lockstep:
+        raise UserError("--companions needs --lockstep")
+    if not 1 <= companions <= fleet_count:
+        raise UserError(
+            f"--companions must be in 1..{fleet_count} (the scenario's fleet), got {companions}"
+        )
+
+
+def _radio_config(args: argparse.Namespace, fleet_count: int) -> FleetRadioConfig | None:
+    """The hosted radios' configuration (None without --radio)."""
+    if not args.radio:
+        return None
+    base = args.radio_base_port
+    if base != 0 and not (1 <= base and base + fleet_count - 1 <= 65535):
+        raise UserError(
+            f"--radio-base-port must leave room for {fleet_count} UDP ports (1-65535) or be 0, "
+            f"got {base}"
+        )
+    return FleetRadioConfig(
+        base_port=base,
+        lockstep=args.lockstep,
+        start=args.radio_start,
+        seed=args.radio_seed,
+        records_path=Path(args.records) if args.records is not None else None,
+    )
+
+
+def _fleet_config(args: argparse.Namespace, scenario: Scenario) -> FleetConfig:
     overrides: dict[str, object] = {}
     if args.api_base_port is not None:
         overrides["api_base_port"] = args.api_base_port
@@ -54,135 +134,150 @@ def _config(args: argparse.Namespace, scenario) -> FleetConfig:
     return FleetConfig.from_scenario(scenario, **overrides)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Serve the fleet until stopped; 0 on a clean stop. A user error raises UserError (or
-    OSError), reported by uasnet.cli."""
-    scenario = load_scenario(args.scenario)
-    speedup = args.speedup if args.speedup is not None else scenario.run.speedup
-    if not speedup > 0:
-        raise UserError(f"--speedup must be > 0, got {speedup}")
-    for name in ("api_base_port", "gcs_port", "control_port"):
-        port = getattr(args, name)
-        if port is not None and not 1 <= port <= 65535:
-            raise UserError(f"--{name.replace('_', '-')} must be a UDP port (1-65535), got {port}")
-    if not args.radio_wait_s >= 0:
-        raise UserError(f"--radio-wait-s must be >= 0, got {args.radio_wait_s}")
-    if args.records is not None and not args.radio:
-        raise UserError("--records needs --radio")
-    if args.companions is not None:
-        if not args.lockstep:
-            raise UserError("--companions needs --lockstep")
-        if not 1 <= args.companions <= scenario.fleet.count:
-            raise UserError(
-                f"--companions must be in 1..{scenario.fleet.count} (the scenario's fleet), "
-                f"got {args.companions}"
-            )
-    if not 0.0 <= args.link_loss < 1.0:
-        raise UserError(f"--link-loss must be a probability in [0, 1), got {args.link_loss}")
-    if not args.companion_timeout_s > 0:
-        raise UserError(f"--companion-timeout-s must be > 0, got {args.companion_timeout_s}")
-    radio = None
-    if args.radio:
-        last = args.radio_base_port + scenario.fleet.count - 1
-        if args.radio_base_port != 0 and not (1 <= args.radio_base_port and last <= 65535):
-            raise UserError(
-                f"--radio-base-port must leave room for {scenario.fleet.count} UDP ports "
-                f"(1-65535) or be 0, got {args.radio_base_port}"
-            )
-        radio = FleetRadioConfig(
-            base_port=args.radio_base_port,
-            lockstep=args.lockstep,
-            start=args.radio_start,
-            seed=args.radio_seed,
-            records_path=Path(args.records) if args.records is not None else None,
-        )
+# ---------------------------------------------------------------------- fleet
+def _open_fleet(
+    args: argparse.Namespace, scenario: Scenario, radio: FleetRadioConfig | None
+) -> tuple[FleetConfig, Fleet]:
     try:
-        config = _config(args, scenario)
-        fleet = Fleet(scenario, config, radio=radio)
+        config = _fleet_config(args, scenario)
+        return config, Fleet(scenario, config, radio=radio)
     except (FleetError, OSError, ValueError) as exc:
         raise UserError(str(exc)) from exc
-    if args.link_loss > 0:
-        for k in range(fleet.n):
-            fleet.set_link_fault(
-                k, loss=args.link_loss, seed=(scenario.run.seed & 0xFFFFFFFF) * 256 + k
-            )
-    stop = threading.Event()
+
+
+def _lose_datagrams(fleet: Fleet, loss: float, run_seed: int) -> None:
+    """--link-loss: every vehicle's links lose that share of the datagrams, each its own
+    seeded stream."""
+    for k in range(fleet.n):
+        fleet.set_link_fault(k, loss=loss, seed=(run_seed & 0xFFFFFFFF) * 256 + k)
+
+
+@contextmanager
+def _signals_stop(stop: threading.Event) -> Iterator[None]:
+    """SIGINT and SIGTERM set `stop` (a clean stop) inside; the old handlers again after."""
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        n = fleet.n
-        api, gcs = config.api_base_port, config.gcs_port
-        print(
-            f"uasnet sitl: {n} vehicle(s) of scenario '{scenario.name}', system ids 1-{n}; "
-            f"API link -> {config.peer_address}:{api}-{api + n - 1}, GCS link -> "
-            f"{config.peer_address}:{gcs}; "
-            + ("lockstep" if args.lockstep else f"speed-up {speedup:g}x")
-            + (f"; losing {args.link_loss:.0%} of the datagrams" if args.link_loss else "")
-            + (f"; tlogs in {config.tlog_dir}" if config.tlog_dir else ""),
-            flush=True,
-        )
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _serve_until_stopped(
+    fleet: Fleet,
+    config: FleetConfig,
+    args: argparse.Namespace,
+    speedup: float,
+    stop: threading.Event,
+) -> None:
+    """The banner, then the chosen serve mode until it stops; on an error the fleet is
+    closed (an OSError or FleetError is raised again as a UserError)."""
+    try:
+        print(_fleet_banner(fleet, config, args, speedup), flush=True)
         if fleet.radio is not None:
-            ports = " ".join(f"{h}:{p}" for h, p in fleet.radio.addresses)
-            when = {
-                "now": "now",
-                "airborne": f"once every vehicle is airborne at {scenario.fleet.altitude_m:g} m",
-                "offboard": "once every vehicle is airborne and in OFFBOARD",
-            }[args.radio_start]
-            print(
-                f"uasnet sitl: sensor radio ports {ports} (component 158); episode of "
-                f"{scenario.frames} frames, seed {fleet.radio.seed}, starts {when}"
-                + (f"; records -> {args.records}" if args.records else ""),
-                flush=True,
-            )
-        port = args.control_port if args.control_port is not None else api - 1
-        if args.lockstep and args.companions is not None:
-            _serve_companions(fleet, config.bind_address, port, stop, args)
-        elif args.lockstep:
-            _serve_lockstep(
-                fleet, config.bind_address, port, stop, args.duration, args.radio_wait_s
-            )
-        else:
-            clock = ScaledClock(speedup)
-            limit = args.duration
-
-            def should_stop() -> bool:
-                return stop.is_set() or (limit is not None and fleet.time_s >= limit)
-
-            control = None
-            if args.control_port is not None:  # real time: faults and time on request
-                control = _control_thread(fleet, bind_control(config.bind_address, port), stop)
-            try:
-                fleet.run_realtime(clock, should_stop)
-            finally:
-                if control is not None:
-                    stop.set()
-                    control.join(2.0)
+            print(_radio_banner(fleet.radio, fleet.scenario, args), flush=True)
+        _serve_mode(fleet, config, args, speedup, stop)
     except (OSError, FleetError) as exc:
         _close(fleet)
         raise UserError(str(exc)) from exc
     except BaseException:
         _close(fleet)
         raise
+
+
+def _fleet_banner(
+    fleet: Fleet, config: FleetConfig, args: argparse.Namespace, speedup: float
+) -> str:
+    n = fleet.n
+    api, gcs = config.api_base_port, config.gcs_port
+    return (
+        f"uasnet sitl: {n} vehicle(s) of scenario '{fleet.scenario.name}', system ids 1-{n}; "
+        f"API link -> {config.peer_address}:{api}-{api + n - 1}, GCS link -> "
+        f"{config.peer_address}:{gcs}; "
+        + ("lockstep" if args.lockstep else f"speed-up {speedup:g}x")
+        + (f"; losing {args.link_loss:.0%} of the datagrams" if args.link_loss else "")
+        + (f"; tlogs in {config.tlog_dir}" if config.tlog_dir else "")
+    )
+
+
+def _radio_banner(radio: FleetRadio, scenario: Scenario, args: argparse.Namespace) -> str:
+    ports = " ".join(f"{h}:{p}" for h, p in radio.addresses)
+    when = {
+        "now": "now",
+        "airborne": f"once every vehicle is airborne at {scenario.fleet.altitude_m:g} m",
+        "offboard": "once every vehicle is airborne and in OFFBOARD",
+    }[args.radio_start]
+    return (
+        f"uasnet sitl: sensor radio ports {ports} (component 158); episode of "
+        f"{scenario.frames} frames, seed {radio.seed}, starts {when}"
+        + (f"; records -> {args.records}" if args.records else "")
+    )
+
+
+def _serve_mode(
+    fleet: Fleet,
+    config: FleetConfig,
+    args: argparse.Namespace,
+    speedup: float,
+    stop: threading.Event,
+) -> None:
+    """Lockstep driven by companions, lockstep on control commands, or real time."""
+    port = args.control_port if args.control_port is not None else config.api_base_port - 1
+    if args.lockstep and args.companions is not None:
+        _serve_companions(fleet, config.bind_address, port, stop, args)
+    elif args.lockstep:
+        _serve_lockstep(fleet, config.bind_address, port, stop, args.duration, args.radio_wait_s)
+    else:
+        control_port = port if args.control_port is not None else None
+        _serve_realtime(fleet, config.bind_address, control_port, stop, args.duration, speedup)
+
+
+def _serve_realtime(
+    fleet: Fleet,
+    bind: str,
+    control_port: int | None,
+    stop: threading.Event,
+    duration: float | None,
+    speedup: float,
+) -> None:
+    """Real time x speedup until stopped (or `duration` simulated seconds); with a control
+    port, 'time', 'fault ...' and 'quit' are answered beside the loop."""
+
+    def should_stop() -> bool:
+        return stop.is_set() or (duration is not None and fleet.time_s >= duration)
+
+    control = None
+    if control_port is not None:
+        control = _control_thread(fleet, bind_control(bind, control_port), stop)
+    try:
+        fleet.run_realtime(ScaledClock(speedup), should_stop)
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        if control is not None:
+            stop.set()
+            control.join(2.0)
+
+
+def _close_writing_records(fleet: Fleet) -> None:
     try:
         fleet.close()  # writes the radio's records, if asked for
     except OSError as exc:
         raise UserError(f"cannot write the frame records: {exc}") from exc
-    radio_note = ""
+
+
+def _summary(fleet: Fleet, records: str | None) -> str:
+    note = ""
     if fleet.radio is not None:
-        radio_note = f"; radio: {len(fleet.radio.records)} frame(s) resolved"
-        if args.records:
-            radio_note += f", records in {args.records}"
+        note = f"; radio: {len(fleet.radio.records)} frame(s) resolved"
+        if records:
+            note += f", records in {records}"
     slipped = fleet.stats.slipped_s
     if slipped > 0:
-        radio_note += f"; fell behind real time x speed-up by {slipped:.2f} s simulated"
-    print(f"uasnet sitl: stopped at t = {fleet.time_s:.2f} s simulated{radio_note}", flush=True)
-    return 0
+        note += f"; fell behind real time x speed-up by {slipped:.2f} s simulated"
+    return f"uasnet sitl: stopped at t = {fleet.time_s:.2f} s simulated{note}"
 
 
 def _close(fleet: Fleet) -> None:
