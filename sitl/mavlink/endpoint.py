@@ -30,7 +30,7 @@ FTP_OPEN_RO = 4
 
 @dataclass
 class _Throttle:
-    last: float = -math.inf
+    last_s: float = -math.inf
     suppressed: int = 0
 
 
@@ -97,12 +97,12 @@ class VehicleEndpoint(Services):
         """STATUSTEXT on every link; with a key, at most one per TEXT_MIN_INTERVAL_S."""
         if key:
             th = self._throttles.setdefault(key, _Throttle())
-            if self.ap.time_s - th.last < TEXT_MIN_INTERVAL_S:
+            if self.ap.time_s - th.last_s < TEXT_MIN_INTERVAL_S:
                 th.suppressed += 1
                 return
             if th.suppressed:
                 text = f"{text} (+{th.suppressed} more)"
-            th.last, th.suppressed = self.ap.time_s, 0
+            th.last_s, th.suppressed = self.ap.time_s, 0
         self.broadcast(mav.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
 
     def poll(self, now: float) -> int:
@@ -163,7 +163,7 @@ class VehicleEndpoint(Services):
         if self.ap.events:
             self._drain_events()
         for link, sched in self._link_streams:
-            if now < sched.earliest:
+            if now < sched.earliest_s:
                 continue
             builders = self.telemetry.builders
             for msgid in sched.due(now):

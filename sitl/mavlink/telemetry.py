@@ -345,46 +345,50 @@ class Telemetry:
 class StreamScheduler:
     """Which message is due when, on one link; SET_MESSAGE_INTERVAL changes it."""
 
-    def __init__(self, defaults: Mapping[int, float], now: float, phase: float = 0.0) -> None:
+    def __init__(
+        self, default_rates_hz: Mapping[int, float], now: float, phase: float = 0.0
+    ) -> None:
         """phase in [0, 1): where in each period this link's messages go out (a fleet spreads
         its vehicles over the period so that their 1 Hz messages do not all leave at once)."""
-        self.defaults = {k: 1.0 / hz for k, hz in defaults.items()}
-        self.intervals: dict[int, float] = dict(self.defaults)
-        self.next_due: dict[int, float] = {k: now + phase * iv for k, iv in self.intervals.items()}
-        self.next_due[M.MAVLINK_MSG_ID_HEARTBEAT] = now  # announce ourselves at once
-        self.earliest = min(self.next_due.values())
+        self.default_periods_s = {k: 1.0 / hz for k, hz in default_rates_hz.items()}
+        self.periods_s: dict[int, float] = dict(self.default_periods_s)
+        self.next_due_s: dict[int, float] = {
+            k: now + phase * iv for k, iv in self.periods_s.items()
+        }
+        self.next_due_s[M.MAVLINK_MSG_ID_HEARTBEAT] = now  # announce ourselves at once
+        self.earliest_s = min(self.next_due_s.values())
 
     def set_interval(self, msgid: int, interval_us: float, now: float) -> None:
         """interval_us: > 0 period, 0 default, -1 off (MAV_CMD_SET_MESSAGE_INTERVAL)."""
         if interval_us == 0:
-            if msgid in self.defaults:
-                self.intervals[msgid] = self.defaults[msgid]
+            if msgid in self.default_periods_s:
+                self.periods_s[msgid] = self.default_periods_s[msgid]
             else:
-                self.intervals.pop(msgid, None)
+                self.periods_s.pop(msgid, None)
         elif interval_us < 0:
-            self.intervals.pop(msgid, None)
+            self.periods_s.pop(msgid, None)
         else:
-            self.intervals[msgid] = interval_us / 1e6
-        if msgid in self.intervals:
-            self.next_due[msgid] = now
+            self.periods_s[msgid] = interval_us / 1e6
+        if msgid in self.periods_s:
+            self.next_due_s[msgid] = now
         else:
-            self.next_due.pop(msgid, None)
-        self.earliest = min(self.next_due.values(), default=math.inf)
+            self.next_due_s.pop(msgid, None)
+        self.earliest_s = min(self.next_due_s.values(), default=math.inf)
 
     def interval_us(self, msgid: int) -> int:
-        iv = self.intervals.get(msgid)
+        iv = self.periods_s.get(msgid)
         return -1 if iv is None else round(iv * 1e6)
 
     def due(self, now: float) -> list[int]:
-        if now < self.earliest:
+        if now < self.earliest_s:
             return []
         out = []
-        nd = self.next_due
+        nd = self.next_due_s
         for k, t in nd.items():
             if t <= now:
                 out.append(k)
-                iv = self.intervals[k]
+                iv = self.periods_s[k]
                 nxt = t + iv  # keep the cadence, but never try to catch up a backlog
                 nd[k] = nxt if nxt > now else now + iv
-        self.earliest = min(nd.values(), default=math.inf)
+        self.earliest_s = min(nd.values(), default=math.inf)
         return out

@@ -149,7 +149,7 @@ def test_stream_scheduler_rates_phase_and_changes() -> None:
         t += 0.01
     assert sent[0] == 10 and abs(sent[33] - 100) <= 1
     s.set_interval(33, -1, t)
-    assert 33 not in s.intervals and s.interval_us(33) == -1
+    assert 33 not in s.periods_s and s.interval_us(33) == -1
     s.set_interval(33, 0, t)
     assert s.interval_us(33) == 100_000
     s.set_interval(245, 500_000, t)
