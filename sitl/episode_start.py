@@ -25,7 +25,7 @@ so that the last companion to take control has seen it in a heartbeat (1 Hz) and
 for the first scan."""
 
 
-class VehicleView(Protocol):
+class AutopilotView(Protocol):
     """What the rule reads of one vehicle (an `Autopilot`)."""
 
     @property
@@ -47,7 +47,7 @@ class FleetView(Protocol):
         ...
 
     @property
-    def autopilots(self) -> Sequence[VehicleView]: ...
+    def autopilots(self) -> Sequence[AutopilotView]: ...
 
 
 class EpisodeStartRule:
