@@ -18,6 +18,7 @@ import selectors
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -25,10 +26,20 @@ import numpy as np
 from mavproto.px4_modes import Px4Mode
 from mavproto.signing import SigningKeyError, check_key
 from scenarios.errors import UserError
-from scenarios.schema import Scenario
+from scenarios.schema import PX4_API_LOCAL_OFFSET, PX4_GCS_LOCAL_OFFSET, Scenario
 from sitl.clock import Clock
 from sitl.fleet_radio import FleetRadio, FleetRadioConfig
-from sitl.mavlink.autopilot import Autopilot
+from sitl.mavlink.autopilot import (
+    CONTROL_COLUMNS,
+    CONTROL_FEEDFORWARD,
+    CONTROL_MAX_CLIMB,
+    CONTROL_MAX_DESCENT,
+    CONTROL_MAX_HORIZONTAL,
+    CONTROL_TARGET,
+    CONTROL_TRACK,
+    Autopilot,
+    Control,
+)
 from sitl.mavlink.endpoint import COMPID, VehicleEndpoint
 from sitl.mavlink.link import Link, LinkError
 from sitl.mavlink.params import ParamStore, param_specs
@@ -43,10 +54,6 @@ from sitl.model.vehicle import (
 )
 from sitl.model.world import initial_positions
 from sitl.radio.endpoint import RadioError
-
-PX4_API_LOCAL_OFFSET = 40  # PX4 SITL: the vehicle listens on 14580+k and sends to 14540+k
-PX4_GCS_LOCAL_OFFSET = 4020  # ... and listens on 18570+k for its GCS link to 14550
-
 
 MAX_VEHICLES = 254
 MAX_CATCH_UP_S = 0.25
@@ -146,18 +153,18 @@ class Fleet:
                 f"a MAVLink fleet has 1 to {MAX_VEHICLES} vehicles (system ids 1+k, 255 is the "
                 f"GCS's), got {self.n}"
             )
-        self.dt = 1.0 / scenario.time.physics_hz
-        self.wind_sigma = scenario.fleet.wind_sigma_m_sqrt_s
-        self.t = 0.0
+        self.physics_step_s = 1.0 / scenario.time.physics_hz
+        self.wind_sigma_m_sqrt_s = scenario.fleet.wind_sigma_m_sqrt_s
+        self.time_s = 0.0
         self.stats = FleetStats()
         self._rng = np.random.default_rng([cfg.seed, 0x5171])
         start = self._start_positions(scenario)
-        self.pos = np.zeros((self.n, 3))
-        self.pos[:, :2] = start
-        self.vel = np.zeros((self.n, 3))
+        self.position_ned_m = np.zeros((self.n, 3))
+        self.position_ned_m[:, :2] = start
+        self.velocity_ned_m_s = np.zeros((self.n, 3))
         self.energy_wh = np.full(self.n, scenario.fleet.battery_wh)
         self.power_w = np.zeros(self.n)
-        self._power_every = max(1, round(0.1 / self.dt))
+        self._power_every = max(1, round(0.1 / self.physics_step_s))
         self._armed_count = 0
         self.tlogs: list[TlogWriter] = []
         self.endpoints: list[VehicleEndpoint] = []
@@ -275,7 +282,7 @@ class Fleet:
         now, both directions, and/or a datagram loss probability (sitl.mavlink.link)."""
         if not 0 <= k < self.n:
             raise FleetError(f"vehicle index {k} is not in 0..{self.n - 1}")
-        until = None if blackout_s is None else self.t + float(blackout_s)
+        until = None if blackout_s is None else self.time_s + float(blackout_s)
         for i, link in enumerate(self.endpoints[k].links):
             if link.name in links:  # one loss stream per link
                 link.fault(until, loss, None if seed is None else [seed, i])
@@ -289,7 +296,7 @@ class Fleet:
     def poll(self) -> int:
         n = 0
         for ep in self.endpoints:
-            n += ep.poll(self.t)
+            n += ep.poll(self.time_s)
         self.stats.messages_in += n
         if self.radio is not None:
             n += self.radio.poll()
@@ -308,7 +315,7 @@ class Fleet:
         flying = np.array([ap.in_air for ap in aps], dtype=bool)
         armed = np.array([ap.armed for ap in aps], dtype=bool)
         noise = None
-        if self.wind_sigma > 0:
+        if self.wind_sigma_m_sqrt_s > 0:
             noise = self._rng.standard_normal((self.n, 3)) * flying[:, None]
         if self.n <= SCALAR_FLEET_MAX:
             pos, vel = self._kinematics_scalar(controls, noise)
@@ -320,7 +327,7 @@ class Fleet:
             vel[below, 2] = np.minimum(vel[below, 2], 0.0)
         parked = ~armed & ~flying
         if parked.any():
-            pos[parked] = self.pos[parked]
+            pos[parked] = self.position_ned_m[parked]
             vel[parked] = 0.0
         if self.stats.ticks % self._power_every == 0 or armed.sum() != self._armed_count:
             # the propulsion power changes slowly: evaluate it at ~10 Hz, integrate every tick
@@ -329,13 +336,15 @@ class Fleet:
                 armed, propulsion_power_w(speed, self.scenario.fleet.propulsion), 0.0
             )
             self._armed_count = int(armed.sum())
-        self.energy_wh = np.maximum(self.energy_wh - self.power_w * self.dt / 3600.0, 0.0)
-        self.pos, self.vel = pos, vel
-        self.t += self.dt
+        self.energy_wh = np.maximum(
+            self.energy_wh - self.power_w * self.physics_step_s / 3600.0, 0.0
+        )
+        self.position_ned_m, self.velocity_ned_m_s = pos, vel
+        self.time_s += self.physics_step_s
         self.stats.ticks += 1
         pl, vl = pos.tolist(), vel.tolist()
         el, pw = self.energy_wh.tolist(), self.power_w.tolist()
-        t, dt = self.t, self.dt
+        t, dt = self.time_s, self.physics_step_s
         for k, ap in enumerate(aps):
             ap.observe(t, tuple(pl[k]), tuple(vl[k]), el[k], pw[k], dt)  # type: ignore[arg-type]
         for ep in self.endpoints:
@@ -345,57 +354,74 @@ class Fleet:
         return True
 
     def _kinematics(
-        self, controls: list[tuple[float, ...]], noise: np.ndarray | None
+        self, controls: list[Control], noise: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The fleet's physics step, vectorised: each vehicle's control (per-axis position
-        mask, target, feed-forward, horizontal speed cap, climb and sink caps) through the
+        """The fleet's physics step, vectorised: each vehicle's control (per-axis tracking,
+        target, feed-forward, horizontal speed cap, climb and descent caps) through the
         world model's P law, caps and `integrate`."""
-        ctrl = np.array(controls, dtype=np.float64).reshape(self.n, 12)
-        mask, target, ff = ctrl[:, 0:3], ctrl[:, 3:6], ctrl[:, 6:9]
+        ctrl = np.fromiter(
+            chain.from_iterable(controls), dtype=np.float64, count=self.n * CONTROL_COLUMNS
+        ).reshape(self.n, CONTROL_COLUMNS)
+        track, target = ctrl[:, CONTROL_TRACK], ctrl[:, CONTROL_TARGET]
         lim = self.limits
-        aimed = np.where(mask > 0.0, target, self.pos)
-        v_cmd = position_command(self.pos, aimed, lim, ff)
-        hcap = ctrl[:, 9]
+        aimed = np.where(track > 0.0, target, self.position_ned_m)
+        v_cmd = position_command(self.position_ned_m, aimed, lim, ctrl[:, CONTROL_FEEDFORWARD])
+        hcap = ctrl[:, CONTROL_MAX_HORIZONTAL]
         h = np.hypot(v_cmd[:, 0], v_cmd[:, 1])
         scale = np.where(h > hcap, hcap / np.maximum(h, 1e-12), 1.0)
         v_cmd[:, 0] *= scale
         v_cmd[:, 1] *= scale
-        v_cmd[:, 2] = np.clip(v_cmd[:, 2], -ctrl[:, 10], ctrl[:, 11])
-        return integrate(self.pos, self.vel, v_cmd, self.dt, lim, self.wind_sigma, noise)
+        v_cmd[:, 2] = np.clip(
+            v_cmd[:, 2], -ctrl[:, CONTROL_MAX_CLIMB], ctrl[:, CONTROL_MAX_DESCENT]
+        )
+        return integrate(
+            self.position_ned_m,
+            self.velocity_ned_m_s,
+            v_cmd,
+            self.physics_step_s,
+            lim,
+            self.wind_sigma_m_sqrt_s,
+            noise,
+        )
 
     def _kinematics_scalar(
-        self, controls: list[tuple[float, ...]], noise: np.ndarray | None
+        self, controls: list[Control], noise: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
         """`_kinematics` one vehicle at a time in plain floats (`integrate_one`): the same
         equations, without numpy's per-call overhead, for small fleets."""
         lim = self.limits
         kp = lim.kp_pos_per_s
-        pl, vl = self.pos.tolist(), self.vel.tolist()
+        pl, vl = self.position_ned_m.tolist(), self.velocity_ned_m_s.tolist()
         nl = noise.tolist() if noise is not None else None
         pos_out, vel_out = [], []
         for k, c in enumerate(controls):
-            p = pl[k]
-            cmd = [kp * ((c[3 + a] if c[a] > 0.0 else p[a]) - p[a]) + c[6 + a] for a in range(3)]
-            h = math.hypot(cmd[0], cmd[1])
-            if h > c[9]:
-                f = c[9] / max(h, 1e-12)
-                cmd[0] *= f
-                cmd[1] *= f
-            cmd[2] = min(max(cmd[2], -c[10]), c[11])
+            n, e, d = pl[k]
+            cmd_n = kp * ((c.target_north_m if c.track_north > 0.0 else n) - n)
+            cmd_e = kp * ((c.target_east_m if c.track_east > 0.0 else e) - e)
+            cmd_d = kp * ((c.target_down_m if c.track_down > 0.0 else d) - d)
+            cmd_n += c.feedforward_north_m_s
+            cmd_e += c.feedforward_east_m_s
+            cmd_d += c.feedforward_down_m_s
+            h, hcap = math.hypot(cmd_n, cmd_e), c.max_horizontal_speed_m_s
+            if h > hcap:
+                f = hcap / max(h, 1e-12)
+                cmd_n *= f
+                cmd_e *= f
+            cmd_d = min(max(cmd_d, -c.max_climb_speed_m_s), c.max_descent_speed_m_s)
             p2, v2 = integrate_one(
-                (p[0], p[1], p[2]),
+                (n, e, d),
                 (vl[k][0], vl[k][1], vl[k][2]),
-                (cmd[0], cmd[1], cmd[2]),
-                self.dt,
+                (cmd_n, cmd_e, cmd_d),
+                self.physics_step_s,
                 lim,
-                self.wind_sigma,
+                self.wind_sigma_m_sqrt_s,
                 None if nl is None else (nl[k][0], nl[k][1], nl[k][2]),
             )
             pos_out.append(p2)
             vel_out.append(v2)
         return np.array(pos_out, dtype=np.float64), np.array(vel_out, dtype=np.float64)
 
-    def _decide(self, k: int) -> tuple[float, ...]:
+    def _decide(self, k: int) -> Control:
         """One vehicle's control target; an internal error makes it hold and report, never
         stops the fleet (strict mode re-raises)."""
         ap = self.autopilots[k]
@@ -407,7 +433,7 @@ class Fleet:
             if self.config.strict:
                 raise
             ap.mode = Px4Mode.AUTO_LOITER
-            ap.hold = ap.pos
+            ap.hold_ned_m = ap.position_ned_m
             ap.text(f"Internal error ({type(exc).__name__}): holding", 2)
             ap.control = ap.safe_hold_control()
             return ap.control
@@ -420,14 +446,14 @@ class Fleet:
         time that happens run_for waits up to radio_wait_s wall seconds for the beacons
         (`await_radio`) and returns early if the frame is still held (`fleet.held`; the
         default 0 returns at once). Without a radio it never returns early."""
-        t0 = self.t
-        steps, done = max(1, round(sim_s / self.dt)), 0
+        t0 = self.time_s
+        steps, done = max(1, round(sim_s / self.physics_step_s)), 0
         while done < steps:
             if self.tick():
                 done += 1
             elif not self.await_radio(radio_wait_s):
                 break
-        return self.t - t0
+        return self.time_s - t0
 
     def await_radio(self, timeout_s: float) -> bool:
         """Lockstep: answer the vehicles and radios (time does not move) until the held radio
@@ -465,7 +491,8 @@ class Fleet:
         """Tick at physics_hz on `clock`, answering packets as they arrive, until should_stop().
 
         `on_tick(fleet)` runs after every physics step (a mission driver can hand the vehicle
-        state, `fleet.pos` / `fleet.vel` in the area's NED frame, to the world model there).
+        state, `fleet.position_ned_m` / `fleet.velocity_ned_m_s` in the area's NED frame, to
+        the world model there).
         A hosted radio must be a real-time one (`FleetRadioConfig(lockstep=False)`): its
         sockets are in the same selector, it is ticked every physics step.
         """
@@ -483,13 +510,13 @@ class Fleet:
                 sel.register(sock, selectors.EVENT_READ, None)
         try:
             while not should_stop():
-                due = self.t + self.dt
+                due = self.time_s + self.physics_step_s
                 delay = clock.wall_delay_until(due)
                 if delay > 0:
                     self._poll_ready(sel.select(timeout=min(delay, max_wait_s)))
                     continue
                 lag = clock.now() - due
-                if lag > self.dt:
+                if lag > self.physics_step_s:
                     self.stats.late_ticks += 1
                     self.stats.max_lag_s = max(self.stats.max_lag_s, lag)
                 if lag > MAX_CATCH_UP_S and hasattr(clock, "slip"):
@@ -497,7 +524,7 @@ class Fleet:
                     self.stats.slipped_s += lag
                     lag = 0.0
                 # behind by several steps (high speed-up): catch up in a burst, polling once
-                burst = min(MAX_BURST, 1 + int(lag / self.dt)) if lag > 0 else 1
+                burst = min(MAX_BURST, 1 + int(lag / self.physics_step_s)) if lag > 0 else 1
                 self._poll_ready(sel.select(timeout=0))  # one syscall, not a recv per link
                 for _ in range(burst):
                     self.tick(poll=False)
@@ -515,7 +542,7 @@ class Fleet:
             if key.data is None:
                 radio = True
             else:
-                self.stats.messages_in += key.data.poll(self.t)
+                self.stats.messages_in += key.data.poll(self.time_s)
         if radio and self.radio is not None:
             self.radio.poll()
 

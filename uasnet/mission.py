@@ -156,8 +156,8 @@ def fly_mission(
     what eval's policy draws for its UAV (sitl.model.seeds). Lockstep: the fleet's time moves
     only while every companion waits (sitl.lockstep), and a companion that exits is dropped
     from it at once."""
-    from sitl.fleet_radio import read_records
     from sitl.model.seeds import episode_seeds
+    from sitl.records import read_records
 
     run_seed = scenario.run.seed if seed is None else seed
     world_seed = episode_seeds(run_seed, 1)[0]

@@ -14,8 +14,8 @@ import yaml
 
 from policies.evaluate import run_episodes
 from scenarios import load_scenario
-from sitl.fleet_radio import read_records
 from sitl.model.seeds import episode_seeds
+from sitl.records import read_records
 from tests.bridge.test_mission_lockstep import COST_FIELDS, mission, quiet_demo
 
 pytestmark = pytest.mark.timeout(300)
