@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from mavproto.px4_modes import Px4Mode
-from mavproto.signing import SigningKeyError, check_key
+from mavproto.signing import SignatureVerifier, SigningKeyError, check_key
 from scenarios.errors import UserError
 from scenarios.schema import Scenario
 from sitl.clock import Clock
@@ -219,6 +219,8 @@ class Fleet:
             if cfg.api_local_base is not None
             else (cfg.api_base_port + PX4_API_LOCAL_OFFSET)
         )
+        # one verifier for both links: a signed frame accepted on one is a replay on the other
+        verifier = None if cfg.signing_key is None else SignatureVerifier(cfg.signing_key, wall)
         links = [
             Link(
                 "API",
@@ -229,6 +231,7 @@ class Fleet:
                 cfg.signing_key,
                 tlog,
                 wall,
+                verifier=verifier,
             )
         ]
         if cfg.gcs_link:
@@ -249,6 +252,7 @@ class Fleet:
                         tlog,
                         wall,
                         tlog_outgoing=False,
+                        verifier=verifier,
                     )
                 )
             except LinkError:

@@ -112,6 +112,7 @@ class VehicleEndpoint(Services):
             for msg, addr in link.receive(now):
                 n += 1
                 self.handle(msg, link, addr)
+        self.status.bad_frames = sum(link.bad_frames for link in self.links)
         return n
 
     def handle(self, msg: mav.MAVLink_message, link: Link, addr: Addr) -> None:
@@ -125,6 +126,7 @@ class VehicleEndpoint(Services):
                     key="signing",
                 )
                 return
+        link.remember(addr)
         target = getattr(msg, "target_system", None)
         if target is not None and target not in (0, self.sysid):
             self.status.foreign += 1

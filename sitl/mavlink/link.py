@@ -1,9 +1,14 @@
 """One MAVLink 2 link of a vehicle over UDP: a bound socket, encoding, parsing, peers, signing.
 
 The link sends to its default peer (PX4 convention: 127.0.0.1:14540+k for the
-API link, 127.0.0.1:14550 for the GCS link) and to whoever has talked to it
-recently, so clients connecting with udpin on the default port and clients
-connecting with udpout to the vehicle's own port both work.
+API link, 127.0.0.1:14550 for the GCS link) and to every peer that sent it a valid (with
+signing on: authenticated) frame in the last PEER_TIMEOUT_S simulated seconds, so clients
+connecting with udpin on the default port and clients connecting with udpout to the
+vehicle's own port both work, and a sender of garbage earns nothing.
+
+Each datagram is parsed on its own (mavproto.framing): a datagram that is not whole frames
+is dropped and counted (`stats.bad_datagrams`), frames with a bad checksum too
+(`stats.parse_errors`); neither delays anyone else's traffic.
 
 Faults, for testing clients (`Link.fault`, `Fleet.set_link_fault`, `serve --link-loss`):
 a blackout drops every datagram in both directions until a simulated time, and a loss
@@ -22,12 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from mavproto.framing import split_frames
 from mavproto.signing import SignatureVerifier, keep_timestamp_current, sign_outgoing
 from mavproto.udp import bind_udp
 from sitl.mavlink.tlog import TlogWriter
 
 Addr = tuple[str, int]
 MAX_PEERS = 8
+PEER_TIMEOUT_S = 10.0
+"""A peer silent for this long (simulated seconds) is no longer sent to."""
 MAX_DATAGRAMS_PER_POLL = 512
 RCVBUF_BYTES = 1 << 20
 
@@ -41,6 +49,9 @@ class LinkStats:
     received: int = 0
     sent: int = 0
     parse_errors: int = 0
+    """Frames that framed right but did not decode (bad checksum, bad payload)."""
+    bad_datagrams: int = 0
+    """Datagrams that are not a sequence of whole MAVLink frames (dropped whole)."""
     send_errors: int = 0
     dropped_out: int = 0
     """Datagrams the fault model dropped on the way out."""
@@ -70,7 +81,10 @@ class Link:
         tlog: TlogWriter | None = None,
         wall: Callable[[], float] = time.time,
         tlog_outgoing: bool = True,
+        verifier: SignatureVerifier | None = None,
     ) -> None:
+        """`verifier`: the vehicle's one signature verifier, shared by its links so that a
+        signed frame accepted on one link is a replay on the other (default: its own)."""
         self.name = name
         self.sock = bind_udp(bind, f"the {name} link", LinkError, RCVBUF_BYTES)
         self.local: Addr = self.sock.getsockname()
@@ -78,12 +92,11 @@ class Link:
         self.peers: dict[Addr, float] = {}
         self.tx = mav.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.rx = mav.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self.rx.robust_parsing = True
         self._wall = wall
         self.verifier: SignatureVerifier | None = None
         if key is not None:
             sign_outgoing(self.tx, key, wall)
-            self.verifier = SignatureVerifier(key, wall)
+            self.verifier = verifier if verifier is not None else SignatureVerifier(key, wall)
         self.tlog = tlog
         self.tlog_outgoing = tlog_outgoing
         self.stats = LinkStats()
@@ -126,9 +139,9 @@ class Link:
             self.stats.dropped_out += 1
             return
         self._sendto(buf, self.default_peer)
+        self._forget_silent_peers()
         for peer in self.peers:
-            if peer != self.default_peer:
-                self._sendto(buf, peer)
+            self._sendto(buf, peer)
 
     def _sendto(self, buf: bytes, peer: Addr) -> None:
         try:
@@ -151,37 +164,44 @@ class Link:
             if self._dropped():
                 self.stats.dropped_in += 1
                 continue
-            try:
-                msgs = self.rx.parse_buffer(data) or []
-            except Exception:  # pymavlink raises assorted errors on hostile input
-                self.stats.parse_errors += 1
-                self.rx = self._fresh_parser()
+            frames = split_frames(data)
+            if frames is None:
+                self.stats.bad_datagrams += 1
                 continue
-            for m in msgs:
-                if m.get_type() == "BAD_DATA" or m.get_msgId() < 0:
+            for frame in frames:
+                try:
+                    m = self.rx.decode(frame)
+                except Exception:  # pymavlink raises assorted errors on hostile input
                     self.stats.parse_errors += 1
                     continue
+                if m.get_msgId() < 0 or m.get_type().startswith("UNKNOWN"):
+                    continue  # a message of another dialect: not ours to read
                 out.append((m, addr))
-            if msgs:
-                self._remember(addr, now)
         self.stats.received += len(out)
         if self.tlog is not None:
             for m, _ in out:
                 self.tlog.write(now, bytes(m.get_msgbuf()))
         return out
 
-    def _fresh_parser(self) -> mav.MAVLink:
-        rx = mav.MAVLink(None, srcSystem=self.tx.srcSystem, srcComponent=self.tx.srcComponent)
-        rx.robust_parsing = True
-        return rx
-
-    def _remember(self, addr: Addr, now: float) -> None:
+    def remember(self, addr: Addr) -> None:
+        """`addr` sent a valid (and, with signing on, authenticated) frame: send to it too,
+        until it has been silent for PEER_TIMEOUT_S."""
         if addr == self.default_peer:
             return
-        self.peers[addr] = now
+        self.peers[addr] = self.time_s
         if len(self.peers) > MAX_PEERS:
             oldest = min(self.peers, key=self.peers.__getitem__)
             del self.peers[oldest]
+
+    def _forget_silent_peers(self) -> None:
+        silent = [a for a, t in self.peers.items() if self.time_s - t > PEER_TIMEOUT_S]
+        for a in silent:
+            del self.peers[a]
+
+    @property
+    def bad_frames(self) -> int:
+        """What arrived and could not be read: bad datagrams and undecodable frames."""
+        return self.stats.bad_datagrams + self.stats.parse_errors
 
     def close(self) -> None:
         self.sock.close()
