@@ -367,7 +367,10 @@ class Autopilot:
         if self.mode is not Px4Mode.AUTO_LOITER:
             self._enter(Px4Mode.AUTO_LOITER)
         self.hold_ned_m = (target_ned_m[0], target_ned_m[1], min(target_ned_m[2], -IN_AIR_HEIGHT_M))
-        self.hold_speed_m_s = speed_m_s if speed_m_s > 0 else None
+        # PX4: a ground speed <= 0 (-1) means the default, the cruise speed MPC_XY_CRUISE
+        self.hold_speed_m_s = min(
+            speed_m_s if speed_m_s > 0 else self.p("MPC_XY_CRUISE"), self.p("MPC_XY_VEL_MAX")
+        )
         return M.MAV_RESULT_ACCEPTED, ""
 
     def change_speed(self, speed_type: int, speed_m_s: float) -> tuple[int, str]:

@@ -37,6 +37,15 @@ POSITIONAL = frozenset(
     }
 )
 OFFBOARD_WAIT_S = 2.5
+REACH_M = 100_000.0
+"""A commanded position must lie within this distance (north and east) of the area's origin:
+the area's tangent plane (sitl.model.geodesy) and the telemetry's fields hold there."""
+ALTITUDE_BELOW_HOME_M = 1_000.0
+ALTITUDE_ABOVE_HOME_M = 10_000.0
+MAX_MESSAGE_ID = (1 << 24) - 1
+MAX_INTERVAL_US = (1 << 31) - 1
+"""MESSAGE_INTERVAL.interval_us is an int32: a longer interval could never be reported."""
+
 # MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME: in current common.xml, not in pymavlink 2.4.50's
 RESULT_UNSUPPORTED_MAV_FRAME = getattr(M, "MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME", 9)
 
@@ -100,6 +109,13 @@ class Services:
 
 def _finite(*vals: float) -> bool:
     return all(math.isfinite(v) for v in vals)
+
+
+def _whole(value: float, low: int, high: int) -> int | None:
+    """`value` as an int in [low, high], or None if it is not finite or out of range."""
+    if not math.isfinite(value) or not low <= value <= high:
+        return None
+    return int(value)
 
 
 class CommandHandler:
@@ -175,13 +191,44 @@ class CommandHandler:
             return self.ap.home_alt_amsl_m + alt
         return alt
 
+    def _position_problem(
+        self, what: str, lat: float, lon: float, alt_amsl: float | None
+    ) -> str | None:
+        """Why (lat, lon, alt AMSL) cannot be a target, or None: a position must be finite, a
+        real latitude / longitude, within REACH_M of the area and a sane height of home."""
+        if not _finite(lat, lon) or not (-90 <= lat <= 90 and -180 <= lon <= 180):
+            return f"{what}: latitude/longitude out of range"
+        n, e, _ = self.ap.ned_of(lat, lon, 0.0)
+        if not (_finite(n, e) and abs(n) <= REACH_M and abs(e) <= REACH_M):
+            return f"{what}: more than {REACH_M / 1000:g} km from the area"
+        if alt_amsl is not None:
+            home = self.ap.home_alt_amsl_m
+            if not (_finite(alt_amsl) and home - ALTITUDE_BELOW_HOME_M <= alt_amsl
+                    <= home + ALTITUDE_ABOVE_HOME_M):  # fmt: skip
+                return f"{what}: altitude out of range"
+        return None
+
     def takeoff(self, c: Command) -> tuple[int, str]:
         p = c.params
         alt = self._alt_amsl(c, p[6]) if _finite(p[6]) else math.nan
+        lat, lon, _ = self.ap.global_position()
+        why = self._position_problem(
+            "Takeoff denied",
+            p[4] if _finite(p[4]) else lat,
+            p[5] if _finite(p[5]) else lon,
+            alt if _finite(alt) else None,
+        )
+        if why:
+            return M.MAV_RESULT_DENIED, why
         return self.ap.takeoff(alt, p[4], p[5])
 
     def land(self, c: Command) -> tuple[int, str]:
-        return self.ap.land(c.params[4], c.params[5])
+        lat, lon = c.params[4], c.params[5]
+        if _finite(lat, lon) and (lat, lon) != (0.0, 0.0):
+            why = self._position_problem("Land denied", lat, lon, None)
+            if why:
+                return M.MAV_RESULT_DENIED, why
+        return self.ap.land(lat, lon)
 
     def rtl(self, c: Command) -> tuple[int, str]:
         return self.ap.set_mode(Px4Mode.AUTO_RTL)
@@ -191,16 +238,16 @@ class CommandHandler:
             return M.MAV_RESULT_DENIED, "Mission start denied: no mission"
         first = c.params[0]
         if _finite(first) and first > 0:
-            if not self.ap.set_current(int(first)):
+            if first > 65535 or not self.ap.set_current(int(first)):
                 return M.MAV_RESULT_DENIED, "Mission start denied: first item out of range"
         return self.ap.set_mode(Px4Mode.AUTO_MISSION)
 
     def _requested_mode(self, c: Command) -> Px4Mode | None:
-        p2, p3 = c.params[1], c.params[2]
-        if not _finite(p2):
+        main = _whole(c.params[1], 0, 255)
+        sub = _whole(c.params[2], 0, 255) if _finite(c.params[2]) else 0
+        if main is None or sub is None:
             return None
-        sub = int(p3) if _finite(p3) else 0
-        return mode_from_request(int(p2), sub)
+        return mode_from_request(main, sub)
 
     def set_mode(self, c: Command) -> tuple[int, str]:
         mode = self._requested_mode(c)
@@ -226,20 +273,26 @@ class CommandHandler:
         return self.set_mode(c)
 
     def set_message_interval(self, c: Command) -> tuple[int, str]:
-        msgid, us = c.params[0], c.params[1]
-        if not _finite(msgid, us) or msgid < 0:
+        msgid, us = _whole(c.params[0], 0, MAX_MESSAGE_ID), c.params[1]
+        if (
+            msgid is None
+            or not _finite(us)
+            or not (us in (-1.0, 0.0) or 1 <= us <= MAX_INTERVAL_US)
+        ):
             return M.MAV_RESULT_DENIED, "SET_MESSAGE_INTERVAL: bad message id or interval"
-        return self.services.set_message_interval(int(msgid), us), ""
+        return self.services.set_message_interval(msgid, us), ""
 
     def get_message_interval(self, c: Command) -> tuple[int, str]:
-        if not _finite(c.params[0]):
+        msgid = _whole(c.params[0], 0, MAX_MESSAGE_ID)
+        if msgid is None:
             return M.MAV_RESULT_DENIED, ""
-        return self.services.get_message_interval(int(c.params[0])), ""
+        return self.services.get_message_interval(msgid), ""
 
     def request_message(self, c: Command) -> tuple[int, str]:
-        if not _finite(c.params[0]) or c.params[0] < 0:
+        msgid = _whole(c.params[0], 0, MAX_MESSAGE_ID)
+        if msgid is None:
             return M.MAV_RESULT_DENIED, ""
-        return self.services.request_message(int(c.params[0]), c.params), ""
+        return self.services.request_message(msgid, c.params), ""
 
     def request_capabilities(self, c: Command) -> tuple[int, str]:
         return self.services.request_message(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, c.params), ""
@@ -253,6 +306,13 @@ class CommandHandler:
         lat, lon, _ = ap.global_position()
         tlat = p[4] if _finite(p[4]) else lat
         tlon = p[5] if _finite(p[5]) else lon
+        if not (ap.armed and ap.in_air):
+            return M.MAV_RESULT_TEMPORARILY_REJECTED, "Reposition rejected: not flying"
+        why = self._position_problem(
+            "Reposition denied", tlat, tlon, self._alt_amsl(c, p[6]) if _finite(p[6]) else None
+        )
+        if why:
+            return M.MAV_RESULT_DENIED, why
         if _finite(p[6]):
             alt_amsl = self._alt_amsl(c, p[6])
             n, e, d = ap.ned_of(tlat, tlon, alt_amsl)
@@ -264,20 +324,26 @@ class CommandHandler:
 
     def change_speed(self, c: Command) -> tuple[int, str]:
         p = c.params
-        stype = int(p[0]) if _finite(p[0]) else 1
-        return self.ap.change_speed(stype, p[1] if _finite(p[1]) else -1.0)
+        stype = _whole(p[0], 0, 3) if _finite(p[0]) else 1
+        if stype is None:
+            return M.MAV_RESULT_DENIED, "Change speed denied: speed type must be 0..3"
+        speed = p[1] if _finite(p[1]) else -1.0
+        if speed > 1000.0:
+            return M.MAV_RESULT_DENIED, "Change speed denied: speed out of range"
+        return self.ap.change_speed(stype, speed)
 
     def set_home(self, c: Command) -> tuple[int, str]:
         p = c.params
         ap = self.ap
-        if _finite(p[0]) and int(p[0]) == 1:
+        if _finite(p[0]) and p[0] == 1:
             ap.set_home(ap.position_ned_m)
             return M.MAV_RESULT_ACCEPTED, ""
         if not _finite(p[4], p[5], p[6]):
             return M.MAV_RESULT_DENIED, "DO_SET_HOME: latitude, longitude and altitude needed"
-        if not (-90 <= p[4] <= 90 and -180 <= p[5] <= 180):
-            return M.MAV_RESULT_DENIED, "DO_SET_HOME: position out of range"
         alt = self._alt_amsl(c, p[6])
+        why = self._position_problem("DO_SET_HOME", p[4], p[5], alt)
+        if why:
+            return M.MAV_RESULT_DENIED, why
         ap.set_home(ap.ned_of(p[4], p[5], alt))
         return M.MAV_RESULT_ACCEPTED, ""
 
@@ -287,12 +353,14 @@ class CommandHandler:
             return M.MAV_RESULT_DENIED, ""
         if seq < 0:
             return M.MAV_RESULT_ACCEPTED, ""
+        if seq > 65535:
+            return M.MAV_RESULT_DENIED, "Set mission current denied: no such item"
         return self.services.set_mission_current(int(seq)), ""
 
     def pause_continue(self, c: Command) -> tuple[int, str]:
-        p1 = c.params[0]
-        if not _finite(p1):
+        p1 = _whole(c.params[0], 0, 1)
+        if p1 is None:
             return M.MAV_RESULT_DENIED, ""
-        if int(p1) == 0:
+        if p1 == 0:
             return self.ap.set_mode(Px4Mode.AUTO_LOITER)
         return self.ap.set_mode(Px4Mode.AUTO_MISSION)
