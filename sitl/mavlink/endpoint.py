@@ -161,7 +161,7 @@ class VehicleEndpoint(Services):
         if self.commands.pending is not None:
             self.commands.tick(now)
         if self.mission.uploading:
-            self.mission.tick(now, self.links[0].send)
+            self.mission.tick(now)
         if self.ap.events:
             self._drain_events()
         for link, sched in self._link_streams:

@@ -57,8 +57,18 @@ GLOBAL_ITEM_FRAMES = frozenset(
     }
 )
 MISSION_TYPES = (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY)
-ITEM_TIMEOUT_S = 1.5
-ITEM_RETRIES = 5
+RETRY_S = 0.25
+"""Re-request the item still missing this long after the last request (PX4's
+MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT, simulated seconds)."""
+PROTOCOL_TIMEOUT_S = 5.0
+"""Give the upload up when the partner has sent nothing for this long (PX4's
+MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT)."""
+FINAL_ACK_REPEATS = 2
+FINAL_ACK_GAP_S = 0.1
+"""The final MISSION_ACK of an upload goes out once more every FINAL_ACK_GAP_S, twice: MAVSDK
+waits for it without sending its last item again, so on a lossy link one lost ACK would
+fail the whole upload. (PX4 sends it once, and again if the last item is repeated, which
+is kept too.) A duplicate ACK after the first is ignored by clients."""
 
 
 @dataclass(frozen=True)
@@ -206,8 +216,24 @@ class _Upload:
     peer: tuple[int, int]
     use_int: bool
     items: list[MissionItem]
-    deadline: float
-    retries: int = 0
+    last_sent_s: float
+    last_received_s: float
+    send: Send
+    """Where the requests go: the link the upload came in on."""
+
+
+@dataclass
+class _Finished:
+    """The last upload that completed, so that a lost final MISSION_ACK can be sent again
+    when the partner repeats its last item (as PX4 does), and its repeats."""
+
+    mission_type: int
+    count: int
+    peer: tuple[int, int]
+    result: int
+    send: Send
+    repeats_left: int = FINAL_ACK_REPEATS
+    next_repeat_s: float = 0.0
 
 
 class MissionProtocol:
@@ -220,17 +246,19 @@ class MissionProtocol:
     def __init__(self, on_plan: Callable[[int, list[MissionItem]], None]) -> None:
         self.plans: dict[int, list[MissionItem]] = {t: [] for t in MISSION_TYPES}
         self._upload: _Upload | None = None
+        self._finished: _Finished | None = None
         self._on_plan = on_plan
         self.current_seq = 0
 
     # ------------------------------------------------------------------ upload
-    def _request(self, up: _Upload, send: Send) -> None:
+    def _request(self, up: _Upload, now: float) -> None:
         seq = len(up.items)
         ts, tc = up.peer
         if up.use_int:
-            send(mav.MAVLink_mission_request_int_message(ts, tc, seq, up.mission_type))
+            up.send(mav.MAVLink_mission_request_int_message(ts, tc, seq, up.mission_type))
         else:
-            send(mav.MAVLink_mission_request_message(ts, tc, seq, up.mission_type))
+            up.send(mav.MAVLink_mission_request_message(ts, tc, seq, up.mission_type))
+        up.last_sent_s = now
 
     def _ack(self, send: Send, peer: tuple[int, int], result: int, mission_type: int) -> None:
         send(mav.MAVLink_mission_ack_message(peer[0], peer[1], result, mission_type))
@@ -249,33 +277,43 @@ class MissionProtocol:
         if msg.count > 10_000:
             self._ack(send, peer, M.MAV_MISSION_NO_SPACE, mtype)
             return
-        self._upload = _Upload(mtype, int(msg.count), peer, True, [], now + ITEM_TIMEOUT_S)
-        self._request(self._upload, send)
+        up = self._upload
+        if up is not None and up.peer == peer and up.mission_type == mtype and not up.items:
+            up.last_received_s = now  # our first request was lost: ask again
+            self._request(up, now)
+            return
+        self._upload = _Upload(mtype, int(msg.count), peer, True, [], now, now, send)
+        self._finished = None
+        self._request(self._upload, now)
 
     def on_item(self, msg: mav.MAVLink_message, now: float, send: Send) -> None:
         up = self._upload
         peer = (msg.get_srcSystem(), msg.get_srcComponent())
         mtype = int(getattr(msg, "mission_type", 0))
-        if up is None or mtype != up.mission_type:
+        done = self._finished
+        if up is None and done is not None and (peer, mtype) == (done.peer, done.mission_type):
+            if msg.seq == done.count - 1:  # our final MISSION_ACK was lost: send it again
+                self._ack(send, peer, done.result, mtype)
+                return
+        if up is None or mtype != up.mission_type or peer != up.peer:
             # Not expected: PX4 answers with an error so the sender stops.
             self._ack(send, peer, M.MAV_MISSION_DENIED, mtype)
             return
-        expected = len(up.items)
-        if msg.seq != expected:
-            if msg.seq < expected:
-                return  # a retransmit of an item we already hold
-            self._request(up, send)
-            return
+        up.last_received_s = now
+        if msg.seq != len(up.items):
+            return  # not the item asked for (PX4 ignores it; the retry asks again)
         up.items.append(MissionItem.from_msg(msg))
-        up.deadline = now + ITEM_TIMEOUT_S
-        up.retries = 0
         if len(up.items) < up.count:
-            self._request(up, send)
+            self._request(up, now)
             return
         self._upload = None
         result = validate_plan(up.items)
         if result == M.MAV_MISSION_ACCEPTED:
             self._accept(up.mission_type, up.items)
+        self._finished = _Finished(
+            up.mission_type, up.count, up.peer, result, up.send,
+            next_repeat_s=now + FINAL_ACK_GAP_S,
+        )  # fmt: skip
         self._ack(send, up.peer, result, up.mission_type)
 
     def _accept(self, mtype: int, items: list[MissionItem]) -> None:
@@ -302,21 +340,28 @@ class MissionProtocol:
         if self._upload is not None and msg.type != M.MAV_MISSION_ACCEPTED:
             self._upload = None
 
-    def tick(self, now: float, send: Send) -> None:
+    def tick(self, now: float) -> None:
+        """Re-request the missing item every RETRY_S; give up after PROTOCOL_TIMEOUT_S of
+        silence from the partner; repeat a finished upload's final ACK."""
+        done = self._finished
+        if done is not None and done.repeats_left > 0 and now >= done.next_repeat_s:
+            done.repeats_left -= 1
+            done.next_repeat_s = now + FINAL_ACK_GAP_S
+            self._ack(done.send, done.peer, done.result, done.mission_type)
         up = self._upload
-        if up is None or now < up.deadline:
+        if up is None:
             return
-        if up.retries >= ITEM_RETRIES:
+        if now - up.last_received_s > PROTOCOL_TIMEOUT_S:
             self._upload = None
-            self._ack(send, up.peer, M.MAV_MISSION_OPERATION_CANCELLED, up.mission_type)
-            return
-        up.retries += 1
-        up.deadline = now + ITEM_TIMEOUT_S
-        self._request(up, send)
+            self._ack(up.send, up.peer, M.MAV_MISSION_OPERATION_CANCELLED, up.mission_type)
+        elif now - up.last_sent_s > RETRY_S:
+            self._request(up, now)
 
     @property
     def uploading(self) -> bool:
-        return self._upload is not None
+        """Something to do at the next tick (an upload, or a final ACK to repeat)."""
+        done = self._finished
+        return self._upload is not None or (done is not None and done.repeats_left > 0)
 
     # ---------------------------------------------------------------- download
     def on_request_list(self, msg: mav.MAVLink_message, send: Send) -> None:

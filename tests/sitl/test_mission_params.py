@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -137,14 +138,23 @@ def test_set_current(sim: Sim) -> None:
 
 
 def test_upload_timeout_retries_then_cancels(sim: Sim) -> None:
+    """PX4's timing: the missing item is asked for again every 0.25 s, and the upload is
+    given up after 5 s without a word from the partner."""
+    from sitl.mavlink.mission import PROTOCOL_TIMEOUT_S, RETRY_S
+
+    t0 = sim.fleet.time_s
     sim.mav.mission_count_send(1, 1, 3, 0)
-    reqs = 0
+    times = []
     while True:
-        m = sim.wait(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout_s=3.0)
+        m = sim.wait(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout_s=3.0, step_s=0.01)
         if m.get_type() == "MISSION_ACK":
             break
-        reqs += 1
-    assert reqs == 6 and m.type == M.MAV_MISSION_OPERATION_CANCELLED
+        assert m.seq == 0
+        times.append(sim.fleet.time_s)
+    assert m.type == M.MAV_MISSION_OPERATION_CANCELLED
+    gaps = [b - a for a, b in itertools.pairwise(times)]
+    assert all(RETRY_S - 0.011 <= g <= RETRY_S + 0.021 for g in gaps), gaps  # 10 ms steps
+    assert abs(sim.fleet.time_s - t0 - PROTOCOL_TIMEOUT_S) < 0.05
 
 
 def test_fly_mission_with_speed_loiter_jump_and_rtl(sim: Sim) -> None:
