@@ -269,3 +269,26 @@ def test_mavlink_ftp_is_nakked(sim: Sim) -> None:
     r = sim.wait("FILE_TRANSFER_PROTOCOL")
     data = bytes(r.payload)
     assert data[3] == 129 and data[5] == 4 and int.from_bytes(data[0:2], "little") == 6
+
+
+def test_a_lost_final_ack_is_recovered(sim: Sim) -> None:
+    """The final MISSION_ACK goes out three times (MAVSDK waits for it without sending its
+    last item again), and once more whenever the last item is repeated (as PX4 does)."""
+    n0, e0 = sim.ap.origin_ned_m[0], sim.ap.origin_ned_m[1]
+    items = [wp_item(sim, k, n0 + 10 * k, e0, 10.0) for k in range(3)]
+    first = upload(sim, items)
+    assert first.type == M.MAV_MISSION_ACCEPTED
+    sim.step(0.5)
+    repeats = [m for m in sim.drain() if m.get_type() == "MISSION_ACK"]
+    assert [m.type for m in repeats] == [M.MAV_MISSION_ACCEPTED] * 2
+    sim.mav.mission_item_int_send(*items[-1])  # the client did not hear any of them
+    ack = sim.wait("MISSION_ACK", timeout_s=0.2, step_s=0.01)
+    assert ack.type == M.MAV_MISSION_ACCEPTED
+    assert len(download(sim)) == 3
+
+
+def test_a_repeated_count_before_any_item_asks_for_item_0_again(sim: Sim) -> None:
+    sim.mav.mission_count_send(1, 1, 2, 0)
+    assert sim.wait("MISSION_REQUEST_INT", timeout_s=0.2, step_s=0.01).seq == 0
+    sim.mav.mission_count_send(1, 1, 2, 0)  # our request was lost, says the client
+    assert sim.wait("MISSION_REQUEST_INT", timeout_s=0.05, step_s=0.01).seq == 0
