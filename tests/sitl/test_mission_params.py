@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -137,14 +138,23 @@ def test_set_current(sim: Sim) -> None:
 
 
 def test_upload_timeout_retries_then_cancels(sim: Sim) -> None:
+    """PX4's timing: the missing item is asked for again every 0.25 s, and the upload is
+    given up after 5 s without a word from the partner."""
+    from sitl.mavlink.mission import PROTOCOL_TIMEOUT_S, RETRY_S
+
+    t0 = sim.fleet.time_s
     sim.mav.mission_count_send(1, 1, 3, 0)
-    reqs = 0
+    times = []
     while True:
-        m = sim.wait(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout_s=3.0)
+        m = sim.wait(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout_s=3.0, step_s=0.01)
         if m.get_type() == "MISSION_ACK":
             break
-        reqs += 1
-    assert reqs == 6 and m.type == M.MAV_MISSION_OPERATION_CANCELLED
+        assert m.seq == 0
+        times.append(sim.fleet.time_s)
+    assert m.type == M.MAV_MISSION_OPERATION_CANCELLED
+    gaps = [b - a for a, b in itertools.pairwise(times)]
+    assert all(RETRY_S - 0.011 <= g <= RETRY_S + 0.021 for g in gaps), gaps  # 10 ms steps
+    assert abs(sim.fleet.time_s - t0 - PROTOCOL_TIMEOUT_S) < 0.05
 
 
 def test_fly_mission_with_speed_loiter_jump_and_rtl(sim: Sim) -> None:
@@ -259,3 +269,26 @@ def test_mavlink_ftp_is_nakked(sim: Sim) -> None:
     r = sim.wait("FILE_TRANSFER_PROTOCOL")
     data = bytes(r.payload)
     assert data[3] == 129 and data[5] == 4 and int.from_bytes(data[0:2], "little") == 6
+
+
+def test_a_lost_final_ack_is_recovered(sim: Sim) -> None:
+    """The final MISSION_ACK goes out three times (MAVSDK waits for it without sending its
+    last item again), and once more whenever the last item is repeated (as PX4 does)."""
+    n0, e0 = sim.ap.origin_ned_m[0], sim.ap.origin_ned_m[1]
+    items = [wp_item(sim, k, n0 + 10 * k, e0, 10.0) for k in range(3)]
+    first = upload(sim, items)
+    assert first.type == M.MAV_MISSION_ACCEPTED
+    sim.step(0.5)
+    repeats = [m for m in sim.drain() if m.get_type() == "MISSION_ACK"]
+    assert [m.type for m in repeats] == [M.MAV_MISSION_ACCEPTED] * 2
+    sim.mav.mission_item_int_send(*items[-1])  # the client did not hear any of them
+    ack = sim.wait("MISSION_ACK", timeout_s=0.2, step_s=0.01)
+    assert ack.type == M.MAV_MISSION_ACCEPTED
+    assert len(download(sim)) == 3
+
+
+def test_a_repeated_count_before_any_item_asks_for_item_0_again(sim: Sim) -> None:
+    sim.mav.mission_count_send(1, 1, 2, 0)
+    assert sim.wait("MISSION_REQUEST_INT", timeout_s=0.2, step_s=0.01).seq == 0
+    sim.mav.mission_count_send(1, 1, 2, 0)  # our request was lost, says the client
+    assert sim.wait("MISSION_REQUEST_INT", timeout_s=0.05, step_s=0.01).seq == 0
