@@ -1,13 +1,8 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO_DIR = ROOT / "scenarios"
-SHIPPED = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 
 
 @pytest.fixture(scope="session")

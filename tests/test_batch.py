@@ -15,7 +15,7 @@ import pytest
 from scenarios import Scenario
 from sitl.model.interface import Action, Observation
 from sitl.model.world import FrameResult, World
-from tests.helpers import make_scenario, packet_loss_scenario, random_action
+from tests.harness.world import make_scenario, packet_loss_scenario, random_action
 
 STATE = (
     "queue",

@@ -11,7 +11,7 @@ import yaml
 
 from policies.evaluate import run_episodes, summarise
 from scenarios import load_scenario
-from tests.conftest import ROOT, SCENARIO_DIR
+from tests.harness.paths import ROOT, SCENARIO_DIR
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

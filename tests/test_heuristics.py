@@ -11,7 +11,7 @@ from policies.runtime.protocol import PolicyError
 from scenarios import Problem, load_scenario
 from sitl.model.interface import NO_SENSOR
 from sitl.model.world import World
-from tests.conftest import SCENARIO_DIR, SHIPPED
+from tests.harness.paths import SCENARIO_DIR, SHIPPED
 
 CASES = [
     (name, pol)

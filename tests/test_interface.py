@@ -10,7 +10,7 @@ from policies.runtime.loader import load_policy
 from scenarios import load_scenario
 from sitl.model.interface import Action
 from sitl.model.world import World
-from tests.conftest import SCENARIO_DIR
+from tests.harness.paths import SCENARIO_DIR
 
 
 def test_select_and_stack_round_trip() -> None:

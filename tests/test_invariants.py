@@ -23,7 +23,7 @@ from sitl.model.field import sensor_positions
 from sitl.model.interface import NO_SENSOR, Action
 from sitl.model.trajectories import waypoints
 from sitl.model.world import COLLIDED, FADED, IDLE, NO_ENERGY, OUT_OF_RANGE, SUCCESS, World
-from tests.helpers import make_scenario, packet_loss_scenario, random_action
+from tests.harness.world import make_scenario, packet_loss_scenario, random_action
 
 RUNS = {
     "aoi-harsh": lambda: make_scenario(

@@ -17,8 +17,8 @@ from policies.runtime.protocol import PolicyError
 from scenarios import load_scenario
 from sitl.model.interface import NO_SENSOR
 from sitl.model.world import World
-from tests.conftest import ROOT
-from tests.helpers import make_scenario, packet_loss_scenario
+from tests.harness.paths import ROOT
+from tests.harness.world import make_scenario, packet_loss_scenario
 from tests.policy_files import write_linear_policy
 
 

@@ -12,7 +12,7 @@ import yaml
 from scenarios import Problem, ScenarioError, load_scenario, scenario_from_dict
 from scenarios.loader import dump_resolved
 from sitl.model.field import sensor_positions
-from tests.conftest import SCENARIO_DIR, SHIPPED
+from tests.harness.paths import SCENARIO_DIR, SHIPPED
 
 REQUIRED = {"demo", "madrl_sa_paper", "mfhppo_paper", "mfhppo_normal", "mfhppo_square"}
 

@@ -10,8 +10,8 @@ import pytest
 
 from scenarios import load_scenario
 from sitl.model.world import World
-from tests.conftest import SCENARIO_DIR
-from tests.helpers import random_action
+from tests.harness.paths import SCENARIO_DIR
+from tests.harness.world import random_action
 
 
 @pytest.mark.parametrize("name", ["demo", "mfhppo_paper"])

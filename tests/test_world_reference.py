@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from scenarios import Scenario, load_scenario, scenario_from_dict
 from sitl.model.interface import Action
 from sitl.model.world import World
-from tests.helpers import random_action
+from tests.harness.world import random_action
 from tests.reference_world import ReferenceWorld
 
 RTOL = 1e-9

@@ -20,7 +20,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-from tests.conftest import ROOT
+from tests.harness.paths import ROOT
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
 POLICY = "lqca"

@@ -2,21 +2,15 @@
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 
 import pytest
 
-from tests.conftest import ROOT
+from tests.harness.paths import ROOT
+from tests.harness.ports import free_udp_port
 
 pytestmark = pytest.mark.timeout(60)
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def companion(*args: str) -> subprocess.CompletedProcess[str]:
@@ -52,7 +46,7 @@ BASE = ["--scenario", "scenarios/demo.yaml", "--timeout", "2"]
     ],
 )  # fmt: skip
 def test_bad_input_is_one_clear_error(args: list[str], code: int, needle: str) -> None:
-    args = [a.replace("{free}", str(free_port())) for a in args]
+    args = [a.replace("{free}", str(free_udp_port())) for a in args]
     out = companion(*BASE, *args)
     assert out.returncode == code, out.stdout + out.stderr
     assert needle in out.stderr, out.stderr

@@ -13,8 +13,8 @@ from autopilot_bridge.clock import ManualClock
 from autopilot_bridge.commands import CommandClient
 from autopilot_bridge.connection import Connection, LinkState
 from autopilot_bridge.errors import CommandTimeout, ConnectionFailed, LinkLost, VehicleNotFound
-
-from .conftest import LockstepSim, free_udp_port
+from tests.harness.bridge import LockstepSim
+from tests.harness.ports import free_udp_port
 
 pytestmark = pytest.mark.timeout(60)
 M = mavlink

@@ -9,8 +9,7 @@ import pytest
 from autopilot_bridge.connection import LinkState
 from autopilot_bridge.missions import MissionItem
 from sitl.fleet import FleetError
-
-from .conftest import LockstepSim
+from tests.harness.bridge import LockstepSim
 
 pytestmark = pytest.mark.timeout(60)
 

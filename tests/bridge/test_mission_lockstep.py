@@ -22,8 +22,8 @@ import yaml
 from policies.evaluate import run_episodes
 from scenarios import load_scenario
 from sitl.fleet_radio import read_records
-from tests.conftest import ROOT
-from tests.helpers import free_udp_block
+from tests.harness.paths import ROOT
+from tests.harness.ports import free_udp_block
 
 pytestmark = pytest.mark.timeout(420)
 COST_FIELDS = ("fading_loss", "overflow", "delivered", "transmissions", "collisions")

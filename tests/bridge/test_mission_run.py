@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT
-from tests.helpers import free_udp_block
+from tests.harness.paths import ROOT
+from tests.harness.ports import free_udp_block
 
 pytestmark = pytest.mark.timeout(180)
 SHORT = """

@@ -19,8 +19,8 @@ from scenarios import load_scenario, scenario_from_dict
 from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig
 from sitl.fleet_radio import FleetRadioConfig
-from tests.conftest import SCENARIO_DIR
-from tests.helpers import free_udp_block
+from tests.harness.paths import SCENARIO_DIR
+from tests.harness.ports import free_udp_block
 
 SPEEDUP = 10.0
 POSITION_HZ = 20.0

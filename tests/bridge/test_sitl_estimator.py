@@ -9,8 +9,7 @@ import pytest
 
 from autopilot_bridge.estimator import PositionVelocityFilter
 from autopilot_bridge.telemetry import TelemetryTracker
-
-from .conftest import LockstepSim
+from tests.harness.bridge import LockstepSim
 
 pytestmark = pytest.mark.timeout(60)
 GPS_SIGMA_M = 2.0  # the SITL's SIM_GPS_NOISE for this test (vertical noise is 1.5x)

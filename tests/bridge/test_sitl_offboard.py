@@ -13,8 +13,7 @@ from autopilot_bridge.errors import LinkLost, OffboardError, SetpointError
 from autopilot_bridge.offboard import OffboardState, SetpointStream
 from autopilot_bridge.vehicle import Vehicle
 from mavproto.px4_modes import Px4Mode
-
-from .conftest import LockstepSim, RealtimeSim
+from tests.harness.bridge import LockstepSim, RealtimeSim
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -14,8 +14,7 @@ from autopilot_bridge.errors import CommandError, CommandTimeout, MissionError, 
 from autopilot_bridge.missions import MissionItem
 from autopilot_bridge.params import read_param
 from mavproto.px4_modes import Px4Mode
-
-from .conftest import LockstepSim, RealtimeSim
+from tests.harness.bridge import LockstepSim, RealtimeSim
 
 pytestmark = pytest.mark.timeout(60)
 M = mavlink

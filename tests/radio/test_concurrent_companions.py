@@ -13,16 +13,16 @@ from autopilot_bridge.knowledge import Knowledge
 from autopilot_bridge.radio import BeaconArgs, Exchange, RadioClient, ScanReport, exchange
 from policies.runtime.loader import load_policy
 from sitl.clock import LockstepClock
-from tests.radio.harness import (
+from tests.harness.radio import (
     FakeFleet,
     Run,
+    assert_same,
     clients,
     reference_run,
     scenario,
     serving,
     wait_until,
 )
-from tests.radio.test_lockstep_equivalence import assert_same
 
 
 @pytest.mark.timeout(40)

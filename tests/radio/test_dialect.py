@@ -14,8 +14,7 @@ import pytest
 
 from mavproto import radio_dialect as dl
 from sitl.radio.wire import Wire, peek_msgid
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.harness.paths import ROOT
 
 SAMPLE = {
     "uint8_t": 7,

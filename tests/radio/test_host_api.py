@@ -12,8 +12,15 @@ import pytest
 
 from policies.runtime.loader import load_policy
 from sitl.radio.endpoint import FunctionClock, RadioConfig, RadioEndpoint
-from tests.radio.harness import Recorded, clients, knowledge_of, reference_run, scenario
-from tests.radio.test_lockstep_equivalence import Run, assert_same
+from tests.harness.radio import (
+    Recorded,
+    Run,
+    assert_same,
+    clients,
+    knowledge_of,
+    reference_run,
+    scenario,
+)
 
 
 class Host:

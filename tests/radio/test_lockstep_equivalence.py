@@ -4,7 +4,6 @@ heuristic, give exactly the per-frame costs and Observations of in-process play.
 from __future__ import annotations
 
 import time
-from dataclasses import fields
 
 import numpy as np
 import pytest
@@ -12,11 +11,11 @@ import pytest
 from policies.runtime.loader import load_policy
 from sitl.clock import LockstepClock, ScaledClock
 from sitl.model.interface import Action
-from sitl.model.world import FrameResult
-from tests.radio.harness import (
+from tests.harness.radio import (
     FakeFleet,
     Recorded,
     Run,
+    assert_same,
     clients,
     knowledge_of,
     reference_run,
@@ -94,22 +93,6 @@ def _waypoint(ep, i: int) -> tuple[int, np.ndarray]:
     if w.waypoints is None:
         return -1, np.full(2, np.nan)
     return int(w.wp_index[0, i]), w.waypoints[i, w.wp_index[0, i]]
-
-
-def assert_same(ref: Run, got: Run) -> None:
-    assert len(ref.results) == len(got.results)
-    for k, (a, b) in enumerate(zip(ref.results, got.results, strict=True)):
-        for f in fields(FrameResult):
-            np.testing.assert_array_equal(
-                getattr(a, f.name), getattr(b, f.name), err_msg=f"frame {k}: {f.name}"
-            )
-    for k, (oa, ob) in enumerate(zip(ref.observations, got.observations, strict=True)):
-        for i, (x, y) in enumerate(zip(oa, ob, strict=True)):
-            for f in fields(x):
-                u, v = np.asarray(getattr(x, f.name)), np.asarray(getattr(y, f.name))
-                assert u.shape == v.shape, f"frame {k} UAV {i} {f.name}: {u.shape} vs {v.shape}"
-                assert u.dtype == v.dtype, f"frame {k} UAV {i} {f.name}: {u.dtype} vs {v.dtype}"
-                np.testing.assert_array_equal(u, v, err_msg=f"frame {k} UAV {i} {f.name}")
 
 
 @pytest.mark.timeout(30)

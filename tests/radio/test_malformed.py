@@ -14,7 +14,7 @@ from mavproto.radio_dialect import load_dialect
 from sitl.clock import LockstepClock
 from sitl.model.interface import NO_SENSOR
 from sitl.radio.wire import Wire
-from tests.radio.harness import FakeFleet, clients, scenario, serving
+from tests.harness.radio import FakeFleet, clients, scenario, serving
 
 
 def _garbage(d, J: int) -> list[bytes]:

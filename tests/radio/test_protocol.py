@@ -16,7 +16,7 @@ from mavproto.radio_dialect import RADIO_COMPID
 from sitl.clock import LockstepClock, ScaledClock
 from sitl.model.interface import NO_SENSOR
 from sitl.model.world import COLLIDED, IDLE, OUT_OF_RANGE, SUCCESS
-from tests.radio.harness import FakeFleet, clients, scenario, serving, wait_until
+from tests.harness.radio import FakeFleet, clients, scenario, serving, wait_until
 
 
 class Parked(FakeFleet):

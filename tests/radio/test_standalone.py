@@ -18,8 +18,8 @@ from scenarios import load_scenario
 from sitl.fleet_radio import read_records
 from sitl.model.geodesy import ned_to_geodetic
 from sitl.radio.standalone import TelemetryPositions, pymavlink_url
-from tests.conftest import ROOT
-from tests.helpers import free_udp_block
+from tests.harness.paths import ROOT
+from tests.harness.ports import free_udp_block
 
 SHORT = """
 name: radio_standalone

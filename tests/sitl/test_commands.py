@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
-from conftest import M, Sim
+
+from tests.harness.sitl import M, Sim
 
 pytestmark = pytest.mark.timeout(60)
 ACCEPTED, TEMP, DENIED, UNSUPPORTED = 0, 1, 2, 3

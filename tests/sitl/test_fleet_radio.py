@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import free_port_block, free_udp_port
 
 from autopilot_bridge.knowledge import Knowledge
 from autopilot_bridge.radio import BeaconArgs, RadioClient, ScanReport, exchange
@@ -31,8 +30,9 @@ from sitl.fleet import Fleet, FleetConfig, FleetError
 from sitl.fleet_radio import FleetRadioConfig, read_records, record_to_dict, write_records
 from sitl.model.world import FrameResult
 from sitl.radio.frames import FrameRecord
+from tests.harness.paths import ROOT
+from tests.harness.ports import free_udp_block, free_udp_port
 
-ROOT = Path(__file__).resolve().parents[2]
 ALTITUDE_M = 12.0
 FRAMES = 12
 POLICY = "lqca"
@@ -54,7 +54,7 @@ def make_fleet(sc: Scenario, **radio: object) -> Fleet:
     radio.setdefault("strict", True)
     config = FleetConfig.from_scenario(
         sc,
-        api_base_port=free_port_block(sc.fleet.count),
+        api_base_port=free_udp_block(sc.fleet.count),
         api_local_base=0,
         gcs_port=free_udp_port(),
         gcs_local_base=0,
@@ -378,8 +378,8 @@ def _read_line(p: subprocess.Popen, needle: str, timeout_s: float) -> str:
 
 @pytest.mark.timeout(40)
 def test_serve_radio_answers_scans_and_sigterm_writes_records(tmp_path: Path) -> None:
-    radio_base = free_port_block(2)
-    sc = write_scenario(tmp_path, free_port_block(2), free_udp_port())
+    radio_base = free_udp_block(2)
+    sc = write_scenario(tmp_path, free_udp_block(2), free_udp_port())
     records = tmp_path / "records.jsonl"
     args = ["--no-tlog", "--speedup", "4", "--radio", "--radio-base-port", str(radio_base)]
     args += ["--radio-start", "now", "--records", str(records)]
@@ -423,7 +423,7 @@ def test_serve_radio_answers_scans_and_sigterm_writes_records(tmp_path: Path) ->
 
 @pytest.mark.timeout(30)
 def test_serve_records_needs_radio(tmp_path: Path) -> None:
-    sc = write_scenario(tmp_path, free_port_block(2), free_udp_port())
+    sc = write_scenario(tmp_path, free_udp_block(2), free_udp_port())
     r = subprocess.run(
         [
             sys.executable,
@@ -458,9 +458,9 @@ def test_takeoff_helper_reaches_loiter() -> None:
 
 @pytest.mark.timeout(40)
 def test_serve_lockstep_radio_holds_time_until_every_uav_beacons(tmp_path: Path) -> None:
-    radio_base = free_port_block(2)
+    radio_base = free_udp_block(2)
     ctl_port = free_udp_port()
-    sc = write_scenario(tmp_path, free_port_block(2), free_udp_port())
+    sc = write_scenario(tmp_path, free_udp_block(2), free_udp_port())
     records = tmp_path / "records.jsonl"
     args = ["--no-tlog", "--lockstep", "--control-port", str(ctl_port), "--radio"]
     args += ["--radio-base-port", str(radio_base), "--radio-start", "now", "--radio-wait-s", "0.3"]

@@ -12,11 +12,13 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import M, free_port_block, free_udp_port, make_scenario
 from pymavlink import mavutil
 
+from tests.harness.paths import ROOT
+from tests.harness.ports import free_udp_block, free_udp_port
+from tests.harness.sitl import M, make_scenario
+
 pytestmark = pytest.mark.timeout(90)
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_ten_vehicles_each_on_its_own_port(realtime) -> None:
@@ -114,7 +116,7 @@ def test_serve_bad_scenario_is_one_clear_message(tmp_path: Path) -> None:
 
 
 def test_serve_link_loss_drops_datagrams_and_refuses_nonsense(tmp_path: Path) -> None:
-    api = free_port_block(1)
+    api = free_udp_block(1)
     sc = write_scenario(tmp_path, 1, api_base_port=api, gcs_port=free_udp_port())
     for bad in ("1.5", "-0.1"):
         p = serve(str(sc), "--no-tlog", "--link-loss", bad)
@@ -144,7 +146,7 @@ def test_serve_link_loss_drops_datagrams_and_refuses_nonsense(tmp_path: Path) ->
 def test_serve_control_port_cuts_a_link_in_real_time(tmp_path: Path) -> None:
     """A harness outside the process blacks out vehicle 0's links over the control port;
     its client sees the heartbeats stop for the blackout, then come back."""
-    api = free_port_block(1)
+    api = free_udp_block(1)
     sc = write_scenario(tmp_path, 1, api_base_port=api, gcs_port=free_udp_port())
     ctl_port = free_udp_port()
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api}", source_system=255)
@@ -183,7 +185,7 @@ def test_serve_control_port_cuts_a_link_in_real_time(tmp_path: Path) -> None:
 
 
 def test_serve_port_in_use_is_one_clear_message(tmp_path: Path) -> None:
-    base = free_port_block(4)
+    base = free_udp_block(4)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as blocker:
         blocker.bind(("127.0.0.1", base + 40))  # the vehicle's own API port
         sc = write_scenario(tmp_path, 1, api_base_port=base, gcs_port=free_udp_port())
@@ -194,7 +196,7 @@ def test_serve_port_in_use_is_one_clear_message(tmp_path: Path) -> None:
 
 
 def test_serve_sigterm_closes_cleanly_with_readable_tlogs(tmp_path: Path) -> None:
-    base = free_port_block(2)
+    base = free_udp_block(2)
     gcs = free_udp_port()
     sc = write_scenario(tmp_path, 2, api_base_port=base, gcs_port=gcs)
     tl = tmp_path / "tlogs"
@@ -238,7 +240,7 @@ def test_serve_sigterm_closes_cleanly_with_readable_tlogs(tmp_path: Path) -> Non
 
 
 def test_serve_lockstep_time_moves_only_when_told(tmp_path: Path) -> None:
-    base = free_port_block(2)
+    base = free_udp_block(2)
     ctl_port = free_udp_port()
     sc = write_scenario(tmp_path, 1, api_base_port=base, gcs_port=free_udp_port())
     p = serve(str(sc), "--lockstep", "--control-port", str(ctl_port), "--no-tlog")

@@ -10,10 +10,11 @@ import struct
 from collections.abc import Iterator
 
 import pytest
-from conftest import M, Sim
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mav
+
+from tests.harness.sitl import M, Sim
 
 pytestmark = pytest.mark.timeout(120)
 HANDLED = [

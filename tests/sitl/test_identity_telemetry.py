@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
-from conftest import M, Sim, make_scenario
+
+from tests.harness.sitl import M, Sim, make_scenario
 
 pytestmark = pytest.mark.timeout(60)
 

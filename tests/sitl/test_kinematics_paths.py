@@ -8,13 +8,14 @@ import math
 
 import numpy as np
 import pytest
-from conftest import free_udp_port, make_scenario
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import sitl.fleet as fleet_module
 from sitl.fleet import Fleet, FleetConfig
 from sitl.model.vehicle import VehicleLimits, integrate, integrate_one
+from tests.harness.ports import free_udp_port
+from tests.harness.sitl import make_scenario
 
 finite = st.floats(-60.0, 60.0, allow_nan=False, allow_infinity=False)
 vec = st.tuples(finite, finite, finite)

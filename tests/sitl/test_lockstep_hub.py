@@ -11,13 +11,13 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from conftest import make_scenario
 
 from autopilot_bridge.lockstep import LockstepClock, LockstepError
 from sitl.fleet import Fleet, FleetConfig
 from sitl.fleet_radio import FleetRadioConfig
 from sitl.lockstep import LockstepHub, bind_control
-from tests.helpers import free_udp_block
+from tests.harness.ports import free_udp_block
+from tests.harness.sitl import make_scenario
 
 pytestmark = pytest.mark.timeout(60)
 

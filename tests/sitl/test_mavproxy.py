@@ -10,8 +10,9 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import M, make_scenario
 from pymavlink import mavutil
+
+from tests.harness.sitl import M, make_scenario
 
 pytestmark = pytest.mark.timeout(90)
 MAVPROXY = Path(sys.executable).parent / "mavproxy.py"

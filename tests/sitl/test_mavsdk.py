@@ -7,7 +7,8 @@ import math
 import time
 
 import pytest
-from conftest import RealtimeFleet, make_scenario
+
+from tests.harness.sitl import RealtimeFleet, make_scenario
 
 mavsdk = pytest.importorskip("mavsdk.asyncio")
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402

@@ -5,60 +5,10 @@ from __future__ import annotations
 import math
 
 import pytest
-from conftest import M, Sim
 
-from sitl.model.geodesy import ned_to_geodetic
+from tests.harness.sitl import M, Sim, do_item, square, upload, wp_item
 
 pytestmark = pytest.mark.timeout(90)
-
-
-def wp_item(
-    sim: Sim,
-    seq: int,
-    n: float,
-    e: float,
-    alt: float,
-    command: int = 16,
-    p1: float = 0,
-    p2: float = 0,
-    mission_type: int = 0,
-    frame: int = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-) -> tuple:
-    lat, lon, _ = ned_to_geodetic(n, e, 0, sim.scenario.area.home)
-    return (
-        1,
-        1,
-        seq,
-        frame,
-        command,
-        0,
-        1,
-        p1,
-        p2,
-        0,
-        math.nan,
-        round(lat * 1e7),
-        round(lon * 1e7),
-        alt,
-        mission_type,
-    )
-
-
-def do_item(seq: int, command: int, p1: float = 0, p2: float = 0) -> tuple:
-    return (1, 1, seq, M.MAV_FRAME_MISSION, command, 0, 1, p1, p2, 0, 0, 0, 0, 0, 0)
-
-
-def upload(sim: Sim, items: list[tuple], mission_type: int = 0) -> object:
-    sim.mav.mission_count_send(1, 1, len(items), mission_type)
-    while True:
-        m = sim.wait(
-            ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), timeout_s=3.0, step_s=0.01
-        )
-        if m.get_type() == "MISSION_ACK":
-            return m
-        assert m.get_type() == "MISSION_REQUEST_INT"
-        assert m.mission_type == mission_type
-        sim.mav.mission_item_int_send(*items[m.seq])
 
 
 def download(sim: Sim, mission_type: int = 0) -> list:
@@ -70,12 +20,6 @@ def download(sim: Sim, mission_type: int = 0) -> list:
         got.append(sim.wait("MISSION_ITEM_INT", lambda m, s=seq: m.seq == s))
     sim.mav.mission_ack_send(1, 1, 0, mission_type)
     return got
-
-
-def square(sim: Sim, side: float = 30.0, alt: float = 10.0) -> list[tuple]:
-    n0, e0 = sim.ap.origin[0], sim.ap.origin[1]
-    pts = [(n0 + side, e0), (n0 + side, e0 + side), (n0, e0 + side), (n0, e0)]
-    return [wp_item(sim, i, n, e, alt) for i, (n, e) in enumerate(pts)]
 
 
 def test_every_mission_type_answers_count_zero(sim: Sim) -> None:

@@ -6,9 +6,9 @@ import math
 import time
 
 import pytest
-from conftest import M, Sim, make_scenario
 from pymavlink import mavutil
-from test_mission_params import square, upload
+
+from tests.harness.sitl import M, Sim, make_scenario, square, upload
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -128,7 +128,7 @@ def test_offboard_loss_timeout_scales_with_speedup(realtime) -> None:
 
 
 def test_jump_loop_without_navigation_does_not_hang(sim: Sim) -> None:
-    from test_mission_params import do_item
+    from tests.harness.sitl import do_item
 
     items = [do_item(0, M.MAV_CMD_DO_CHANGE_SPEED, 1, 5.0), do_item(1, M.MAV_CMD_DO_JUMP, 0, -1)]
     assert upload(sim, items).type == M.MAV_MISSION_ACCEPTED
@@ -140,7 +140,7 @@ def test_jump_loop_without_navigation_does_not_hang(sim: Sim) -> None:
 
 
 def test_many_waypoints_at_one_spot_one_per_step(sim: Sim) -> None:
-    from test_mission_params import wp_item
+    from tests.harness.sitl import wp_item
 
     o = sim.ap.origin
     items = [wp_item(sim, i, o[0], o[1], 5.0) for i in range(1500)]

@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
-from conftest import M, Sim
+
+from tests.harness.sitl import M, Sim
 
 pytestmark = pytest.mark.timeout(60)
 VEL = 0b0000_1101_1100_0111  # 3527: velocity only (yaw and yaw rate ignored)

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from conftest import M, Sim
 from pymavlink.dialects.v20 import common as mav
+
+from tests.harness.sitl import M, Sim
 
 pytestmark = pytest.mark.timeout(60)
 KEY = bytes(range(32))
@@ -79,9 +80,8 @@ def test_tampered_frame_refused_and_does_not_poison_the_stream(make_sim) -> None
 
 
 def test_signing_required_off_loopback() -> None:
-    from conftest import make_scenario
-
     from sitl.fleet import Fleet, FleetConfig, FleetError
+    from tests.harness.sitl import make_scenario
 
     with pytest.raises(FleetError, match="signing"):
         Fleet(

@@ -7,10 +7,10 @@ import time
 
 import numpy as np
 import pytest
-from conftest import M, make_scenario
 from pymavlink import mavutil
 
 from sitl.model.geodesy import ned_to_geodetic
+from tests.harness.sitl import M, make_scenario
 
 pytestmark = pytest.mark.timeout(120)
 

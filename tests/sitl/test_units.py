@@ -7,7 +7,6 @@ import math
 import struct
 
 import pytest
-from conftest import make_scenario
 from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mav
@@ -26,6 +25,7 @@ from sitl.mavlink.params import (
 )
 from sitl.mavlink.setpoints import SetpointError, parse_local
 from sitl.mavlink.telemetry import StreamScheduler
+from tests.harness.sitl import make_scenario
 
 pytestmark = pytest.mark.timeout(30)
 

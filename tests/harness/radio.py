@@ -1,4 +1,4 @@
-"""Radio test harness: a fake fleet, an endpoint in a thread, the in-process reference."""
+"""The radio tests' harness: a fake fleet, an endpoint in a thread, the in-process reference."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -18,7 +18,7 @@ from sitl.clock import Clock, LockstepClock
 from sitl.model.interface import Action, Observation
 from sitl.model.world import FrameResult, World
 from sitl.radio.endpoint import RadioConfig, RadioEndpoint
-from tests.conftest import SCENARIO_DIR
+from tests.harness.paths import SCENARIO_DIR
 
 
 def scenario(name: str, frames: int | None = None, sensors: int | None = None) -> Scenario:
@@ -156,3 +156,19 @@ def knowledge_of(cs: list[RadioClient]) -> list[Knowledge]:
         assert s is not None, "no survey from the radio"
         out.append(Knowledge(s))
     return out
+
+
+def assert_same(ref: Run, got: Run) -> None:
+    assert len(ref.results) == len(got.results)
+    for k, (a, b) in enumerate(zip(ref.results, got.results, strict=True)):
+        for f in fields(FrameResult):
+            np.testing.assert_array_equal(
+                getattr(a, f.name), getattr(b, f.name), err_msg=f"frame {k}: {f.name}"
+            )
+    for k, (oa, ob) in enumerate(zip(ref.observations, got.observations, strict=True)):
+        for i, (x, y) in enumerate(zip(oa, ob, strict=True)):
+            for f in fields(x):
+                u, v = np.asarray(getattr(x, f.name)), np.asarray(getattr(y, f.name))
+                assert u.shape == v.shape, f"frame {k} UAV {i} {f.name}: {u.shape} vs {v.shape}"
+                assert u.dtype == v.dtype, f"frame {k} UAV {i} {f.name}: {u.dtype} vs {v.dtype}"
+                np.testing.assert_array_equal(u, v, err_msg=f"frame {k} UAV {i} {f.name}")
