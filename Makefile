@@ -6,7 +6,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: run test test-all lint format bench clean-venv
+.PHONY: run test test-fast test-all lint format bench clean-venv
 
 $(STAMP): pyproject.toml constraints.txt
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "uasnet needs Python >= 3.11; set PYTHON=python3.11 (or newer)")'
@@ -20,6 +20,10 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# the inner loop: no slow, real-time or external-client tests (deterministic, one process)
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m 'not slow and not realtime and not conformance'
 
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -m ''

@@ -239,9 +239,19 @@ class Sim:
 
 
 class RealtimeFleet:
-    """A fleet ticking in real time x speed-up in a background thread (for real clients)."""
+    """A fleet ticking in real time x speed-up in a background thread (for real clients).
 
-    def __init__(self, scenario: Scenario, speedup: float = 1.0, **cfg: Any) -> None:
+    `on_tick(fleet)` runs in the fleet's thread after every physics step (Fleet.run_realtime):
+    the place to sample the ground truth at simulated instants, whatever the scheduler does.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        speedup: float = 1.0,
+        on_tick: Callable[[Fleet], None] | None = None,
+        **cfg: Any,
+    ) -> None:
         self.api_port = cfg.pop("api_base_port", None) or free_udp_block(scenario.fleet.count)
         config = FleetConfig(
             api_base_port=self.api_port,
@@ -256,7 +266,7 @@ class RealtimeFleet:
 
         def body() -> None:
             try:
-                self.fleet.run_realtime(ScaledClock(speedup), self._stop.is_set)
+                self.fleet.run_realtime(ScaledClock(speedup), self._stop.is_set, on_tick=on_tick)
             except BaseException as exc:  # surfaced by close()
                 self._error.append(exc)
 

@@ -8,6 +8,7 @@ from typing import Any
 import pytest
 
 from scenarios import Scenario
+from sitl.fleet import Fleet
 from tests.harness.sitl import RealtimeFleet, Sim
 
 
@@ -38,8 +39,13 @@ def make_sim() -> Iterator[Callable[..., Sim]]:
 def realtime() -> Iterator[Callable[..., RealtimeFleet]]:
     made: list[RealtimeFleet] = []
 
-    def factory(scenario: Scenario, speedup: float = 1.0, **cfg: Any) -> RealtimeFleet:
-        f = RealtimeFleet(scenario, speedup, **cfg)
+    def factory(
+        scenario: Scenario,
+        speedup: float = 1.0,
+        on_tick: Callable[[Fleet], None] | None = None,
+        **cfg: Any,
+    ) -> RealtimeFleet:
+        f = RealtimeFleet(scenario, speedup, on_tick, **cfg)
         made.append(f)
         return f
 
