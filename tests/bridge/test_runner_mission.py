@@ -1,35 +1,51 @@
 """The companion runner end to end: one companion per UAV (threads here, processes in a
-mission) flies a short demo mission against the SITL fleet hosting the sensor radios, in
-real time x10, over loopback UDP."""
+mission) flies a short demo mission against the SITL fleet hosting the sensor radios, over
+loopback UDP.
+
+In lockstep (the fleet driven by a LockstepHub, each companion on the bridge's
+LockstepClock) a mission is deterministic: every companion decides and beacons in every
+frame, and the tests say so exactly. In real time (x10, the link-loss test) how late a
+companion wakes up is the machine's business, so that test counts on no beacon making its
+window; it checks what the mechanism guarantees instead, from the fleet's simulated time
+noted by the companion's radio client right after it sent each scan request and beacon
+(`TimedRadio`): the fleet reads its sockets before every burst of at most MAX_BURST physics
+steps (sitl.fleet.run_realtime), so a datagram sent at fleet time s is handled before the
+fleet's time passes s + (MAX_BURST + 1) steps. Hence a beacon sent that long before its
+frame's window closes is counted, and a frame is skipped only if its scan was asked for
+less than that before the next frame began.
+"""
 
 from __future__ import annotations
 
 import json
 import threading
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from autopilot_bridge.clock import ScaledClock as BridgeClock
+from autopilot_bridge.lockstep import LockstepClock
 from autopilot_bridge.radio import RadioClient
 from autopilot_bridge.runner import CompanionRunner, DecisionLog, RunnerError, RunnerOptions
 from autopilot_bridge.vehicle import Vehicle
+from mavproto.px4_modes import Px4Mode
 from policies.runtime.loader import load_policy
-from scenarios import load_scenario, scenario_from_dict
+from scenarios import Scenario, load_scenario, scenario_from_dict
 from sitl.clock import ScaledClock
-from sitl.fleet import Fleet, FleetConfig
-from sitl.fleet_radio import FleetRadioConfig
+from sitl.fleet import MAX_BURST, Fleet, FleetConfig
+from sitl.fleet_radio import FleetRadio, FleetRadioConfig
+from sitl.lockstep import LockstepHub, bind_control
+from sitl.model.world import OUTCOME_NAMES, SUCCESS
+from sitl.radio.frames import FrameRecord
 from tests.harness.paths import SCENARIO_DIR
 from tests.harness.ports import free_udp_block
 
 SPEEDUP = 10.0
-POSITION_HZ = 20.0
-"""Below the runner's 50 Hz default: here the fleet and three companions share one process
-(threads) and so one GIL, where a mission gives each its own process."""
 pytestmark = pytest.mark.timeout(120)
 
 
-def short_demo(problem: str = "packet_loss"):
+def short_demo(problem: str = "packet_loss") -> Scenario:
     name = "demo.yaml" if problem == "packet_loss" else "mfhppo_paper.yaml"
     data = load_scenario(SCENARIO_DIR / name).model_dump(mode="json")
     data["time"]["duration_s"] = 12.0
@@ -41,35 +57,44 @@ def short_demo(problem: str = "packet_loss"):
     return scenario_from_dict(data)
 
 
-def fly(sc, policy: str, tmp_path: Path, radio_sc=None):
+def fly(
+    sc: Scenario, policy: str, tmp_path: Path, radio_sc: Scenario | None = None
+) -> tuple[dict[int, Any], dict[int, Exception], list[FrameRecord], list[int]]:
+    """A lockstep mission, one companion thread per UAV: their reports, errors, the radio's
+    frame records and what each vehicle's API link streams LOCAL_POSITION_NED (32) at (us)."""
     base = free_udp_block(sc.fleet.count)
     cfg = FleetConfig(api_base_port=base, api_local_base=0, gcs_link=False, seed=3)
-    fleet = Fleet(radio_sc or sc, cfg, radio=FleetRadioConfig(base_port=0, lockstep=False))
+    radio_cfg = FleetRadioConfig(base_port=0, lockstep=True, start="offboard")
+    fleet = Fleet(radio_sc or sc, cfg, radio=radio_cfg)
+    assert fleet.radio is not None
+    control = bind_control("127.0.0.1", 0)
+    hub = LockstepHub(fleet, control, expected=sc.fleet.count)
     stop = threading.Event()
-    th = threading.Thread(
-        target=fleet.run_realtime, args=(ScaledClock(SPEEDUP), stop.is_set), daemon=True
-    )
-    reports, errors = {}, {}
+    th = threading.Thread(target=hub.serve, args=(stop.is_set,), daemon=True)
+    reports: dict[int, Any] = {}
+    errors: dict[int, Exception] = {}
 
-    def companion(k: int) -> None:
-        clock = BridgeClock(SPEEDUP)
-        host, port = fleet.radio.addresses[k]
-        radio = RadioClient(f"udpout://{host}:{port}", sysid=1 + k, clock=clock)
+    def companion(k: int, radio_at: tuple[str, int]) -> None:
+        clock = LockstepClock(control.getsockname(), k)
+        radio = RadioClient(f"udpout://{radio_at[0]}:{radio_at[1]}", sysid=1 + k, clock=clock)
         try:
             with Vehicle.connect(f"udpin://127.0.0.1:{base + k}", timeout_s=20, clock=clock) as v:
                 runner = CompanionRunner(
                     sc, k, v, radio, load_policy(policy, sc), clock,
-                    DecisionLog(tmp_path / f"uav{k}.jsonl"),
-                    RunnerOptions(position_hz=POSITION_HZ),
+                    DecisionLog(tmp_path / f"uav{k}.jsonl"), RunnerOptions(lockstep=True),
                 )  # fmt: skip
                 reports[k] = runner.run()
-        except Exception as exc:  # reported by the test below
+        except Exception as exc:  # reported by the test
             errors[k] = exc
         finally:
             radio.close()
+            clock.close()
 
     th.start()
-    workers = [threading.Thread(target=companion, args=(k,)) for k in range(sc.fleet.count)]
+    workers = [
+        threading.Thread(target=companion, args=(k, fleet.radio.addresses[k]))
+        for k in range(sc.fleet.count)
+    ]
     try:
         for w in workers:
             w.start()
@@ -79,10 +104,14 @@ def fly(sc, policy: str, tmp_path: Path, radio_sc=None):
         stop.set()
         th.join(timeout=10)
         records = list(fleet.radio.records)
-        # what each vehicle's API link streams LOCAL_POSITION_NED (32) at, in microseconds
         intervals = [ep.streams[id(ep.links[0])].interval_us(32) for ep in fleet.endpoints]
+        control.close()
         fleet.close()
     return reports, errors, records, intervals
+
+
+def decisions(tmp_path: Path, k: int) -> list[dict[str, Any]]:
+    return [json.loads(x) for x in (tmp_path / f"uav{k}.jsonl").read_text().splitlines()]
 
 
 @pytest.mark.parametrize(("problem", "policy"), [("packet_loss", "lqca"), ("aoi", "max_aoi")])
@@ -90,25 +119,27 @@ def test_companions_fly_a_short_mission(tmp_path: Path, problem: str, policy: st
     sc = short_demo(problem)
     reports, errors, records, intervals = fly(sc, policy, tmp_path)
     assert not errors, errors
-    assert intervals == [50_000] * 3  # the runner asked for its position at POSITION_HZ
+    physics_hz = sc.time.physics_hz
+    # lockstep: LOCAL_POSITION_NED at twice the physics rate, so that every step sends one
+    assert intervals == [round(1e6 / (2 * physics_hz))] * 3
     assert sorted(reports) == [0, 1, 2]
+    assert [r.frame for r in records] == list(range(sc.frames))
     for k, rep in reports.items():
-        # real time: a companion that falls behind skips a frame rather than deciding late
-        assert rep.frames + rep.missed == sc.frames and rep.missed <= 2, (k, rep)
+        assert rep.frames == sc.frames and rep.missed == 0, (k, rep)
         assert rep.ended == "completed"
-        lines = [json.loads(x) for x in (tmp_path / f"uav{k}.jsonl").read_text().splitlines()]
-        frames = [d["frame"] for d in lines]
-        assert len(frames) == rep.frames and frames == sorted(set(frames))
-        assert frames[-1] == sc.frames - 1
+        lines = decisions(tmp_path, k)
+        assert [d["frame"] for d in lines] == list(range(sc.frames))
         assert all(d["uav"] == k for d in lines)
         # it really flew the mission altitude and the decisions reached the radio
         assert all(abs(d["position_ned_m"][2] + sc.fleet.altitude_m) < 3.0 for d in lines)
-    assert len(records) == sc.frames
-    beaconed = sum(int(sum(r.beaconed)) for r in records)
-    assert beaconed >= 0.8 * sc.frames * sc.fleet.count  # real time: a late beacon may miss
+        for d, r in zip(lines, records, strict=True):
+            assert r.beaconed[k]
+            assert d["sensor"] == int(r.action.sensor[0, k])
+            assert d["outcome"] == OUTCOME_NAMES[int(r.result.outcome[0, k])]
+            assert d["packets"] == int(r.result.packets[0, k])
     delivered = sum(rep.deliveries for rep in reports.values())
     assert delivered > 0
-    assert delivered == sum(int((r.result.outcome == 1).sum()) for r in records)
+    assert delivered == sum(int((r.result.outcome == SUCCESS).sum()) for r in records)
 
 
 def test_a_radio_for_another_scenario_is_refused(tmp_path: Path) -> None:
@@ -122,12 +153,67 @@ def test_a_radio_for_another_scenario_is_refused(tmp_path: Path) -> None:
         assert "sensors: radio 12, scenario 30" in str(exc)
 
 
-def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
-    """Both directions of UAV 0's autopilot link drop for 4 simulated seconds: the vehicle's
-    failsafe holds, the companion sees the link go and come back, resumes OFFBOARD and flies
-    the rest of the mission."""
-    import time
+class TimedRadio(RadioClient):
+    """A RadioClient that notes the fleet's simulated time right after each datagram it sends
+    (read after the send: never earlier than the fleet's time when the datagram arrived)."""
 
+    def __init__(self, fleet: Fleet, url: str, sysid: int, **kw: Any) -> None:
+        super().__init__(url, sysid, **kw)
+        self.fleet = fleet
+        self.scan_sent: dict[int, list[float]] = {}
+        """min_frame -> the fleet's time after each scan request for it."""
+        self.beacon_sent: dict[int, float] = {}
+        """frame -> the fleet's time after its first beacon."""
+
+    def send(self, msg: Any) -> None:
+        super().send(msg)
+        t = self.fleet.t
+        kind = msg.get_type()
+        if kind == "UASNET_RADIO_SCAN":
+            self.scan_sent.setdefault(int(msg.frame_index), []).append(t)
+        elif kind == "UASNET_BEACON":
+            self.beacon_sent.setdefault(int(msg.frame_index), t)
+
+
+def assert_real_time_frames_explained(
+    sc: Scenario, k: int, lines: list[dict[str, Any]], radio: TimedRadio, fleet_radio: FleetRadio
+) -> None:
+    """UAV k's real-time frames: each frame it skipped, it asked for too late; each beacon sent
+    in time was counted; what it logged is what the radio resolved (see the module
+    docstring)."""
+    records = fleet_radio.records
+    assert [r.frame for r in records] == list(range(sc.frames))
+    assert fleet_radio.start_time_s is not None
+    dt = sc.time.dt_frame_s
+    margin = (MAX_BURST + 1) * fleet_radio.fleet.dt
+    window = fleet_radio.config.window_fraction * dt
+
+    def start(f: int) -> float:
+        return fleet_radio.start_time_s + f * dt  # type: ignore[operator]
+
+    decided = {d["frame"] for d in lines}
+    for f in range(sc.frames):
+        if f not in decided:  # skipped: the frame had gone when its scan was asked for
+            asked = radio.scan_sent.get(f, [])
+            assert not asked or max(asked) + margin > start(f + 1), (k, f, asked, start(f + 1))
+            assert not records[f].beaconed[k], (k, f)
+    for d in lines:
+        f, r = d["frame"], records[d["frame"]]
+        sent = radio.beacon_sent[f]
+        if sent + margin <= start(f) + window:
+            assert r.beaconed[k], f"UAV {k} frame {f}: beacon sent in time (t = {sent}) but missed"
+        if r.beaconed[k]:
+            assert d["sensor"] == int(r.action.sensor[0, k]), (k, f)
+        if d["outcome"] != "no_reply":  # no reply: it waited less than the radio took
+            assert d["outcome"] == OUTCOME_NAMES[int(r.result.outcome[0, k])], (k, f)
+            assert d["packets"] == int(r.result.packets[0, k]), (k, f)
+
+
+@pytest.mark.realtime
+def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
+    """Real time x10: both directions of UAV 0's autopilot link drop for 4 simulated seconds
+    from radio frame 5 on: the vehicle's failsafe holds, the companion sees the link go and
+    come back, resumes OFFBOARD and flies the rest of the mission."""
     data = short_demo().model_dump(mode="json")
     data["time"]["duration_s"] = 25.0
     data["fleet"]["count"] = 1
@@ -135,16 +221,31 @@ def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
     base = free_udp_block(1)
     cfg = FleetConfig(api_base_port=base, api_local_base=0, gcs_link=False, seed=3)
     fleet = Fleet(sc, cfg, radio=FleetRadioConfig(base_port=0, lockstep=False))
+    assert fleet.radio is not None
+    blackout_s, probe_s = 4.0, 3.5
+    seen: dict[str, float | Px4Mode] = {}
+
+    def on_tick(f: Fleet) -> None:  # the fleet's thread, after every physics step
+        assert f.radio is not None
+        if "fault_s" not in seen and f.radio.started and f.radio.frame >= 5:
+            f.set_link_fault(0, blackout_s=blackout_s)  # the SITL's fault injection, both ways
+            seen["fault_s"] = f.t
+        elif "mode" not in seen and "fault_s" in seen and f.t >= seen["fault_s"] + probe_s:
+            seen["mode"] = f.autopilots[0].mode
+
     stop = threading.Event()
     th = threading.Thread(
-        target=fleet.run_realtime, args=(ScaledClock(SPEEDUP), stop.is_set), daemon=True
+        target=fleet.run_realtime,
+        args=(ScaledClock(SPEEDUP), stop.is_set),
+        kwargs={"on_tick": on_tick},
+        daemon=True,
     )
     result: dict[str, object] = {}
+    host, port = fleet.radio.addresses[0]
+    clock = BridgeClock(SPEEDUP)
+    radio = TimedRadio(fleet, f"udpout://{host}:{port}", sysid=1, clock=clock)
 
     def companion() -> None:
-        clock = BridgeClock(SPEEDUP)
-        host, port = fleet.radio.addresses[0]
-        radio = RadioClient(f"udpout://{host}:{port}", sysid=1, clock=clock)
         try:
             with Vehicle.connect(f"udpin://127.0.0.1:{base}", timeout_s=20, clock=clock) as v:
                 runner = CompanionRunner(sc, 0, v, radio, load_policy("lqca", sc), clock,
@@ -159,23 +260,21 @@ def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
     w = threading.Thread(target=companion)
     w.start()
     try:
-        partial = tmp_path / "uav0.jsonl.partial"
-        t0 = time.monotonic()
-        while not (partial.exists() and len(partial.read_text().splitlines()) >= 5):
-            assert time.monotonic() - t0 < 60, "the mission never got going"
-            time.sleep(0.02)
-        fleet.set_link_fault(0, blackout_s=4.0)  # the SITL's fault injection, both ways
-        time.sleep(3.5 / SPEEDUP)
-        mode_during = fleet.autopilots[0].mode.name
         w.join(timeout=90)
         dropped = fleet.endpoints[0].links[0].stats
+        interval_us = fleet.endpoints[0].streams[id(fleet.endpoints[0].links[0])].interval_us(32)
     finally:
         stop.set()
         th.join(timeout=10)
         fleet.close()
     assert "error" not in result, result
     rep = result["report"]
-    assert mode_during == "AUTO_LOITER"  # the vehicle's own failsafe held it
+    assert interval_us == 20_000  # real time: the runner's position_hz, 50 Hz
+    assert seen["mode"] is Px4Mode.AUTO_LOITER  # the vehicle's own failsafe held it
     assert dropped.dropped_in > 20 and dropped.dropped_out > 50  # 4 s of setpoints, telemetry
     assert rep.link_losses == 1 and rep.ended == "completed"
     assert rep.frames + rep.missed == sc.frames
+    lines = decisions(tmp_path, 0)
+    assert [d["frame"] for d in lines] == sorted({d["frame"] for d in lines})
+    assert len(lines) == rep.frames
+    assert_real_time_frames_explained(sc, 0, lines, radio, fleet.radio)
