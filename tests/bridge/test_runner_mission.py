@@ -6,13 +6,10 @@ In lockstep (the fleet driven by a LockstepHub, each companion on the bridge's
 LockstepClock) a mission is deterministic: every companion decides and beacons in every
 frame, and the tests say so exactly. In real time (x10, the link-loss test) how late a
 companion wakes up is the machine's business, so that test counts on no beacon making its
-window; it checks what the mechanism guarantees instead, from the fleet's simulated time
-noted by the companion's radio client right after it sent each scan request and beacon
-(`TimedRadio`): the fleet reads its sockets before every burst of at most MAX_BURST physics
-steps (sitl.fleet.run_realtime), so a datagram sent at fleet time s is handled before the
-fleet's time passes s + (MAX_BURST + 1) steps. Hence a beacon sent that long before its
-frame's window closes is counted, and a frame is skipped only if its scan was asked for
-less than that before the next frame began.
+window; it checks what the mechanism guarantees instead (tests.harness.radio: every beacon
+sent early enough for the fleet's burst bound was counted, every skipped frame had gone
+when its scan was asked for), from the fleet's simulated time noted by the companion's
+radio client right after each scan request and beacon.
 """
 
 from __future__ import annotations
@@ -33,13 +30,14 @@ from mavproto.px4_modes import Px4Mode
 from policies.runtime.loader import load_policy
 from scenarios import Scenario, load_scenario, scenario_from_dict
 from sitl.clock import ScaledClock
-from sitl.fleet import MAX_BURST, Fleet, FleetConfig
-from sitl.fleet_radio import FleetRadio, FleetRadioConfig
+from sitl.fleet import Fleet, FleetConfig
+from sitl.fleet_radio import FleetRadioConfig
 from sitl.lockstep import LockstepHub, bind_control
 from sitl.model.world import OUTCOME_NAMES, SUCCESS
 from sitl.radio.frames import FrameRecord
 from tests.harness.paths import SCENARIO_DIR
 from tests.harness.ports import free_udp_block
+from tests.harness.radio import TimedRadio, assert_real_time_frames_explained
 
 SPEEDUP = 10.0
 pytestmark = pytest.mark.timeout(120)
@@ -153,62 +151,6 @@ def test_a_radio_for_another_scenario_is_refused(tmp_path: Path) -> None:
         assert "sensors: radio 12, scenario 30" in str(exc)
 
 
-class TimedRadio(RadioClient):
-    """A RadioClient that notes the fleet's simulated time right after each datagram it sends
-    (read after the send: never earlier than the fleet's time when the datagram arrived)."""
-
-    def __init__(self, fleet: Fleet, url: str, sysid: int, **kw: Any) -> None:
-        super().__init__(url, sysid, **kw)
-        self.fleet = fleet
-        self.scan_sent: dict[int, list[float]] = {}
-        """min_frame -> the fleet's time after each scan request for it."""
-        self.beacon_sent: dict[int, float] = {}
-        """frame -> the fleet's time after its first beacon."""
-
-    def send(self, msg: Any) -> None:
-        super().send(msg)
-        t = self.fleet.t
-        kind = msg.get_type()
-        if kind == "UASNET_RADIO_SCAN":
-            self.scan_sent.setdefault(int(msg.frame_index), []).append(t)
-        elif kind == "UASNET_BEACON":
-            self.beacon_sent.setdefault(int(msg.frame_index), t)
-
-
-def assert_real_time_frames_explained(
-    sc: Scenario, k: int, lines: list[dict[str, Any]], radio: TimedRadio, fleet_radio: FleetRadio
-) -> None:
-    """UAV k's real-time frames: each frame it skipped, it asked for too late; each beacon sent
-    in time was counted; what it logged is what the radio resolved (see the module
-    docstring)."""
-    records = fleet_radio.records
-    assert [r.frame for r in records] == list(range(sc.frames))
-    assert fleet_radio.start_time_s is not None
-    dt = sc.time.dt_frame_s
-    margin = (MAX_BURST + 1) * fleet_radio.fleet.dt
-    window = fleet_radio.config.window_fraction * dt
-
-    def start(f: int) -> float:
-        return fleet_radio.start_time_s + f * dt  # type: ignore[operator]
-
-    decided = {d["frame"] for d in lines}
-    for f in range(sc.frames):
-        if f not in decided:  # skipped: the frame had gone when its scan was asked for
-            asked = radio.scan_sent.get(f, [])
-            assert not asked or max(asked) + margin > start(f + 1), (k, f, asked, start(f + 1))
-            assert not records[f].beaconed[k], (k, f)
-    for d in lines:
-        f, r = d["frame"], records[d["frame"]]
-        sent = radio.beacon_sent[f]
-        if sent + margin <= start(f) + window:
-            assert r.beaconed[k], f"UAV {k} frame {f}: beacon sent in time (t = {sent}) but missed"
-        if r.beaconed[k]:
-            assert d["sensor"] == int(r.action.sensor[0, k]), (k, f)
-        if d["outcome"] != "no_reply":  # no reply: it waited less than the radio took
-            assert d["outcome"] == OUTCOME_NAMES[int(r.result.outcome[0, k])], (k, f)
-            assert d["packets"] == int(r.result.packets[0, k]), (k, f)
-
-
 @pytest.mark.realtime
 def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
     """Real time x10: both directions of UAV 0's autopilot link drop for 4 simulated seconds
@@ -243,7 +185,7 @@ def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
     result: dict[str, object] = {}
     host, port = fleet.radio.addresses[0]
     clock = BridgeClock(SPEEDUP)
-    radio = TimedRadio(fleet, f"udpout://{host}:{port}", sysid=1, clock=clock)
+    radio = TimedRadio(lambda: fleet.t, f"udpout://{host}:{port}", sysid=1, clock=clock)
 
     def companion() -> None:
         try:
@@ -277,4 +219,12 @@ def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
     lines = decisions(tmp_path, 0)
     assert [d["frame"] for d in lines] == sorted({d["frame"] for d in lines})
     assert len(lines) == rep.frames
-    assert_real_time_frames_explained(sc, 0, lines, radio, fleet.radio)
+    assert [r.frame for r in fleet.radio.records] == list(range(sc.frames))
+    assert_real_time_frames_explained(fleet.radio, 0, radio)
+    for d in lines:  # what it logged is what the radio resolved
+        r = fleet.radio.records[d["frame"]]
+        if r.beaconed[0]:
+            assert d["sensor"] == int(r.action.sensor[0, 0]), d
+        if d["outcome"] != "no_reply":  # no reply: it waited less than the radio took
+            assert d["outcome"] == OUTCOME_NAMES[int(r.result.outcome[0, 0])], d
+            assert d["packets"] == int(r.result.packets[0, 0]), d

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -15,6 +17,8 @@ from autopilot_bridge.radio import RadioClient
 from policies.runtime.loader import load_policy
 from scenarios import Scenario, load_scenario
 from sitl.clock import Clock, LockstepClock
+from sitl.fleet import MAX_BURST
+from sitl.fleet_radio import FleetRadio
 from sitl.model.interface import Action, Observation
 from sitl.model.world import FrameResult, World
 from sitl.radio.endpoint import RadioConfig, RadioEndpoint
@@ -172,3 +176,57 @@ def assert_same(ref: Run, got: Run) -> None:
                 assert u.shape == v.shape, f"frame {k} UAV {i} {f.name}: {u.shape} vs {v.shape}"
                 assert u.dtype == v.dtype, f"frame {k} UAV {i} {f.name}: {u.dtype} vs {v.dtype}"
                 np.testing.assert_array_equal(u, v, err_msg=f"frame {k} UAV {i} {f.name}")
+
+
+class TimedRadio(RadioClient):
+    """A RadioClient that notes `now()` (e.g. the fleet's simulated time) right after each scan
+    request and each frame's first beacon it sends: read after the send, never earlier than
+    that time was when the datagram arrived."""
+
+    def __init__(self, now: Callable[[], float], url: str, sysid: int, **kw: Any) -> None:
+        super().__init__(url, sysid, **kw)
+        self._now = now
+        self.scan_sent: dict[int, list[float]] = {}
+        """min_frame -> the time after each scan request for it."""
+        self.beacon_sent: dict[int, float] = {}
+        """frame -> the time after its first beacon."""
+
+    def send(self, msg: Any) -> None:
+        super().send(msg)
+        t = self._now()
+        kind = msg.get_type()
+        if kind == "UASNET_RADIO_SCAN":
+            self.scan_sent.setdefault(int(msg.frame_index), []).append(t)
+        elif kind == "UASNET_BEACON":
+            self.beacon_sent.setdefault(int(msg.frame_index), t)
+
+
+def assert_real_time_frames_explained(fleet_radio: FleetRadio, uav: int, radio: TimedRadio) -> int:
+    """A real-time fleet's radio frames as UAV `uav` (whose client is `radio`, on the fleet's
+    time) lived them, checked against what the mechanism guarantees whatever the scheduler
+    does: the fleet reads its sockets before every burst of at most MAX_BURST physics steps
+    (sitl.fleet.run_realtime), so a datagram sent at fleet time s is handled before the
+    fleet's time passes s + (MAX_BURST + 1) steps. Hence every beacon sent that long before its
+    frame's beacon window closed was counted, and every frame the UAV did not beacon in (it
+    skipped it) had gone, or nearly, when the UAV last asked for a scan of it or of an
+    earlier frame (the radio answers with the newest frame). Returns how many
+    beacons were sent that early."""
+    records = fleet_radio.records
+    t0 = fleet_radio.start_time_s
+    assert t0 is not None, "the radio episode never started"
+    dt = fleet_radio.fleet.scenario.time.dt_frame_s
+    margin = (MAX_BURST + 1) * fleet_radio.fleet.dt
+    window = fleet_radio.config.window_fraction * dt
+    early = 0
+    for r in records:
+        f = r.frame
+        sent = radio.beacon_sent.get(f)
+        if sent is None:  # skipped: its last scan request for a frame <= f came too late
+            asked = [t for m, ts in radio.scan_sent.items() if m <= f for t in ts]
+            last = max(asked, default=-math.inf)
+            assert last + margin > t0 + (f + 1) * dt, f"UAV {uav} skipped frame {f}, asked {last}"
+            assert not r.beaconed[uav], f"UAV {uav} frame {f}: beaconed without a beacon"
+        elif sent + margin <= t0 + f * dt + window:
+            early += 1
+            assert r.beaconed[uav], f"UAV {uav} frame {f}: beacon sent in time (t = {sent}), missed"
+    return early

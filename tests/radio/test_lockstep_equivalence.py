@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from policies.runtime.loader import load_policy
-from sitl.clock import LockstepClock, ScaledClock
+from sitl.clock import LockstepClock
 from sitl.model.interface import Action
 from tests.harness.radio import (
     FakeFleet,
@@ -133,11 +133,12 @@ def test_radio_equals_in_process(name: str, policy: str, frames: int, sensors: i
 
 @pytest.mark.timeout(30)
 def test_realtime_equals_in_process() -> None:
-    """Real time x5 (0.2 s frames, 0.1 s beacon window): with every beacon inside its window
-    the frames resolve early and the outcome is still exactly the in-process one."""
+    """Real-time frames (lockstep=False) on a clock the test moves: with every beacon inside
+    its window (the clock stays at the frame's start until every result is in) the frames
+    resolve early, and the outcome is still exactly the in-process one."""
     sc = scenario("demo", 12)
     fleet = FakeFleet(sc)
-    clock = ScaledClock(5.0)
+    clock = LockstepClock()
     handed: list = []
 
     def provider() -> tuple[np.ndarray, np.ndarray]:
@@ -173,6 +174,8 @@ def test_realtime_equals_in_process() -> None:
                         kn[i].on_data(r.data)
                         c.ack(r.data)
                 run.observations.append(obs)
+                assert [r.frame for r in ep.records] == list(range(k + 1))  # resolved early
+                clock.advance(sc.time.dt_frame_s)
             run.results = [r.result for r in ep.records[: sc.frames]]
             assert ep.stats.missed_beacons == 0
         finally:

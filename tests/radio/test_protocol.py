@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common
 
+from autopilot_bridge.clock import ManualClock
 from autopilot_bridge.connection import is_autopilot_heartbeat
 from autopilot_bridge.radio import RadioClient
 from mavproto.radio_dialect import RADIO_COMPID
-from sitl.clock import LockstepClock, ScaledClock
+from sitl.clock import LockstepClock
 from sitl.model.interface import NO_SENSOR
 from sitl.model.world import COLLIDED, IDLE, OUT_OF_RANGE, SUCCESS
 from tests.harness.radio import FakeFleet, clients, scenario, serving, wait_until
@@ -59,33 +60,42 @@ def test_collision_and_out_of_range() -> None:
 
 @pytest.mark.timeout(20)
 def test_realtime_window_closes_without_a_silent_companion() -> None:
+    """Real-time frames (lockstep=False) on a clock the test moves: a frame without every
+    beacon waits exactly until its beacon window closes, then resolves the silent UAV idle;
+    a beacon after that is late, and the frames move on with the clock alone."""
     sc = scenario("demo", 20)
-    speedup = 5.0  # 1 s frames in 0.2 s of wall time; window 0.1 s
-    clock = ScaledClock(speedup)
+    dt = sc.time.dt_frame_s
+    clock = LockstepClock()
     with serving(sc, FakeFleet(sc), clock, lockstep=False) as ep:
+        window = ep.engine.window_fraction * dt
         cs = clients(ep, timeout_s=1.0)
         scans = [c.scan(0) for c in cs]
-        assert all(s is not None for s in scans)
-        k = scans[0].frame
-        t_beacon = time.monotonic()
-        b0 = cs[0].beacon(k, NO_SENSOR, 1)
-        b1 = cs[1].beacon(k, int(np.argmax(scans[1].channel_gain_db)), 2)
-        r0, r1 = cs[0].await_reply(k, b0), cs[1].await_reply(k, b1)
-        r2 = cs[2].await_reply(k)  # never beaconed: told after the window closed
-        waited = time.monotonic() - t_beacon
+        assert all(s is not None and s.frame == 0 for s in scans)
+        b0 = cs[0].beacon(0, NO_SENSOR, 1)
+        b1 = cs[1].beacon(0, int(np.argmax(scans[1].channel_gain_db)), 2)
+        assert wait_until(lambda: ep.stats.beacons == 2)
+        clock.advance(window - 1e-6)  # just before the window closes
+        cs[0].send(b0)  # a duplicate: once it is counted, the endpoint has seen this time
+        assert wait_until(lambda: ep.stats.duplicate_beacons == 1)
+        assert ep.records == []  # UAV 2 is silent: the frame waits for its window
+        clock.advance(1e-6)
+        r0, r1 = cs[0].await_reply(0, b0), cs[1].await_reply(0, b1)
+        r2 = cs[2].await_reply(0)  # never beaconed: told once the window closed
         assert r0 is not None and r1 is not None and r2 is not None
         assert r2.status.outcome == IDLE and not r2.status.beacon_received
         assert r0.status.outcome == IDLE and r0.status.beacon_received
-        assert waited < 0.5
-        rec = next(r for r in ep.records if r.frame == k)
+        assert [r.frame for r in ep.records] == [0]
+        rec = ep.records[0]
         assert rec.beaconed == (True, True, False)
         assert rec.action.sensor[0, 2] == NO_SENSOR
-        assert ep.stats.missed_beacons >= 1
+        assert ep.stats.missed_beacons == 1
         # a beacon after the window is late, and the clock moves the frames on by itself
-        cs[2].beacon(k, NO_SENSOR, 1)
-        later = cs[2].scan(k + 1)
-        assert later is not None and later.frame >= k + 1
-        assert ep.stats.late_beacons >= 1
+        cs[2].beacon(0, NO_SENSOR, 1)
+        assert wait_until(lambda: ep.stats.late_beacons == 1)
+        clock.advance(dt - window)
+        later = cs[2].scan(1)
+        assert later is not None and later.frame == 1
+        assert [r.frame for r in ep.records] == [0]  # frame 1 waits for its window again
         for c in cs:
             c.close()
 
@@ -160,12 +170,12 @@ def test_client_never_hangs_without_a_radio() -> None:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))  # a port nobody answers on
     port = s.getsockname()[1]
-    c = RadioClient(f"udpout://127.0.0.1:{port}", sysid=1, timeout_s=0.3)
-    t0 = time.monotonic()
+    clock = ManualClock()  # waits move it at once: the timeouts are what ends each call
+    c = RadioClient(f"udpout://127.0.0.1:{port}", sysid=1, timeout_s=0.3, clock=clock)
     assert c.survey() is None
     assert c.scan(0) is None
     assert c.await_reply(0, c.beacon(0, NO_SENSOR, 1)) is None
-    assert time.monotonic() - t0 < 1.5
+    assert clock.now() == pytest.approx(3 * 0.3)  # each call gave up at its timeout
     assert c.stats.timeouts == 3
     c.close()
     s.close()
@@ -207,10 +217,10 @@ def test_client_without_anyone_listening() -> None:
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()  # nobody on the port: ICMP port unreachable comes back
-    c = RadioClient(f"udpout://127.0.0.1:{port}", sysid=1, timeout_s=0.3)
-    t0 = time.monotonic()
-    assert c.scan(0) is None
-    assert time.monotonic() - t0 < 1.0
+    clock = ManualClock()
+    c = RadioClient(f"udpout://127.0.0.1:{port}", sysid=1, timeout_s=0.3, clock=clock)
+    assert c.scan(0) is None  # the ICMP errors are no exception, the timeout holds
+    assert clock.now() == pytest.approx(0.3)
     c.close()
 
 

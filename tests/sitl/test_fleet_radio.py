@@ -32,6 +32,7 @@ from sitl.model.world import FrameResult
 from sitl.radio.frames import FrameRecord
 from tests.harness.paths import ROOT
 from tests.harness.ports import free_udp_block, free_udp_port
+from tests.harness.radio import TimedRadio, assert_real_time_frames_explained
 
 ALTITUDE_M = 12.0
 FRAMES = 12
@@ -81,15 +82,25 @@ class Companions:
     seed: int
     frames: int
     timeout_s: float = 2.0
+    timed: bool = False
+    """Radio clients that note the fleet's time after each send (tests.harness.radio)."""
     failures: list[BaseException] = field(default_factory=list)
     exchanged: list[int] = field(default_factory=list)
     threads: list[threading.Thread] = field(default_factory=list)
     stop: threading.Event = field(default_factory=threading.Event)
+    clients: list[RadioClient] = field(default_factory=list)
 
     def start(self) -> None:
         assert self.fleet.radio is not None
-        for i, (h, p) in enumerate(self.fleet.radio.addresses):
-            c = RadioClient(f"udpout://{h}:{p}", sysid=1 + i, timeout_s=self.timeout_s)
+        fleet = self.fleet
+        for i, (h, p) in enumerate(fleet.radio.addresses):
+            url = f"udpout://{h}:{p}"
+            c = (
+                TimedRadio(lambda: fleet.t, url, sysid=1 + i, timeout_s=self.timeout_s)
+                if self.timed
+                else RadioClient(url, sysid=1 + i, timeout_s=self.timeout_s)
+            )
+            self.clients.append(c)
             th = threading.Thread(target=self._run, args=(i, c), daemon=True)
             self.threads.append(th)
             self.exchanged.append(0)
@@ -266,10 +277,13 @@ def test_lockstep_run_for_returns_early_while_a_frame_is_held(tmp_path: Path) ->
 
 
 @pytest.mark.timeout(30)
+@pytest.mark.realtime
 def test_realtime_fleet_hosts_radio() -> None:
+    """Real time x2.5: the frames resolve by themselves; what the companions beaconed in time
+    is counted, a frame is skipped only when it had gone (tests.harness.radio)."""
     sc = short_demo(frames=8, altitude_m=6.0)
     fleet = make_fleet(sc, lockstep=False, start="airborne", seed=3)
-    comps = Companions(fleet, 3, sc.frames, timeout_s=1.0)
+    comps = Companions(fleet, 3, sc.frames, timeout_s=1.0, timed=True)
     errors: list[BaseException] = []
     stop = threading.Event()
     assert fleet.radio is not None
@@ -297,13 +311,13 @@ def test_realtime_fleet_hosts_radio() -> None:
         th.join(10.0)
         fleet.close()
     assert not errors
-    assert len(radio.records) == sc.frames
+    assert [r.frame for r in radio.records] == list(range(sc.frames))
     assert radio.start_time_s is not None and radio.start_time_s > 0
-    beaconed = sum(sum(r.beaconed) for r in radio.records)
-    # the beacon window is 0.2 s of wall time: a slow first decision may miss frame 0 (18-20
-    # of 24 beaconed here, also with two busy processes on 2 cores)
-    assert beaconed >= 0.5 * sc.frames * sc.fleet.count
-    assert sum(comps.exchanged) >= beaconed - sc.fleet.count
+    for i, c in enumerate(comps.clients):
+        assert isinstance(c, TimedRadio)
+        assert_real_time_frames_explained(radio, i, c)
+        assert comps.exchanged[i] == len(c.beacon_sent)  # one beacon per frame it flew
+        assert sum(r.beaconed[i] for r in radio.records) <= comps.exchanged[i]
 
 
 @pytest.mark.timeout(20)
