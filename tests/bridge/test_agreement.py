@@ -22,7 +22,7 @@ import pytest
 
 from tests.harness.paths import ROOT
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
+pytestmark = [pytest.mark.slow, pytest.mark.realtime, pytest.mark.timeout(900)]
 POLICY = "lqca"
 SEEDS = range(5)
 TOLERANCE = 0.10

@@ -13,7 +13,7 @@ import pytest
 from tests.harness.paths import ROOT
 from tests.harness.ports import free_udp_block
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.realtime, pytest.mark.timeout(180)]
 SHORT = """
 name: short_mission
 problem: packet_loss

@@ -145,6 +145,7 @@ def test_stream_cadence_pure() -> None:
     assert len(times) == 20 and max(gaps) <= 0.1 + 0.01 + 1e-9  # period + one tick
 
 
+@pytest.mark.realtime
 def test_background_stream_keeps_offboard_while_caller_sleeps() -> None:
     """Real time x5: a thread keeps the >= 10 Hz stream up while the caller does not spin."""
     rt = RealtimeSim(speedup=5.0)

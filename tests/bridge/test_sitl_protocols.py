@@ -150,8 +150,11 @@ def test_mission_to_silent_vehicle_fails_in_bounded_time(sim: LockstepSim) -> No
     assert sim.fleet.t - t0 == pytest.approx(9.0, abs=0.1)  # 6 x 1500 ms
 
 
+@pytest.mark.realtime
 def test_command_round_trip_in_real_time(realtime_sim: RealtimeSim) -> None:
-    """Real sockets, real time: COMMAND_LONG -> COMMAND_ACK latency (figures printed)."""
+    """Real sockets, real time: every COMMAND_LONG answered within the client's retransmission
+    timeout, at the first attempt (the latency figures are printed; the performance target is
+    benchmarks/sitl_command_rtt.py's)."""
     v = realtime_sim.connect()
     client = CommandClient(v.conn)
     times = []
@@ -166,7 +169,6 @@ def test_command_round_trip_in_real_time(realtime_sim: RealtimeSim) -> None:
         assert out.status is CommandStatus.DONE and out.accepted and out.attempts == 1
     med, worst = statistics.median(times), max(times)
     print(f"command round trip: median {med * 1e3:.2f} ms, max {worst * 1e3:.2f} ms")
-    assert med < 0.05  # measured: median 0.17 ms, max 0.33 ms (loopback, 40 commands)
 
 
 def test_command_int_in_an_unsupported_frame(sim: LockstepSim) -> None:

@@ -4,6 +4,7 @@ MAVLink over loopback UDP, exactly as one would run it against PX4."""
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -48,6 +49,7 @@ def _wait_for(log: Path, text: str, proc: subprocess.Popen[bytes], limit_s: floa
         time.sleep(0.05)
 
 
+@pytest.mark.realtime
 @pytest.mark.timeout(120)
 def test_companions_fly_against_an_external_sitl_with_the_standalone_radio(
     tmp_path: Path,
@@ -76,10 +78,10 @@ def test_companions_fly_against_an_external_sitl_with_the_standalone_radio(
                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
             ))  # fmt: skip
         outs = [c.communicate(timeout=90) for c in companions]
+        flown = []
         for c, (out, err) in zip(companions, outs, strict=True):
             assert c.returncode == 0, out + err
-            flown = int(out.split(" flew ")[1].split()[0])
-            assert flown >= 7, out  # real time: a companion that falls behind skips a frame
+            flown.append(int(out.split(" flew ")[1].split()[0]))
     finally:
         for p in (*companions, radio_proc, fleet):
             if p.poll() is None:
@@ -88,9 +90,19 @@ def test_companions_fly_against_an_external_sitl_with_the_standalone_radio(
             p.wait(timeout=15)
     assert radio_proc.returncode == 0, radio_log.read_text()
     got = read_records(records)
-    assert len(got) == 10
-    assert sum(sum(r.beaconed) for r in got) >= 14  # real time: a late beacon may miss
-    assert sum(int(r.result.delivered[0]) for r in got) > 0
+    assert [r.frame for r in got] == list(range(10))
+    # real time: a companion that falls behind skips a frame, a late beacon misses its window
+    # (how often is the machine's business; tests/bridge/test_runner_mission.py holds the
+    # timing to the mechanism). What the radio counted is what the companions decided:
+    for k in range(2):
+        lines = [json.loads(x) for x in (tmp_path / f"uav{k}.jsonl").read_text().splitlines()]
+        decided = {d["frame"]: d for d in lines}
+        assert len(decided) == len(lines) == flown[k] and set(decided) <= set(range(10))
+        for r in got:
+            if r.beaconed[k]:
+                assert r.frame in decided, (k, r.frame)
+                assert int(r.action.sensor[0, k]) == decided[r.frame]["sensor"], (k, r.frame)
+    assert any(any(r.beaconed) for r in got)  # smoke: the mission ran at all
     assert "frame(s) resolved" in radio_log.read_text()
 
 

@@ -391,6 +391,7 @@ def _read_line(p: subprocess.Popen, needle: str, timeout_s: float) -> str:
 
 
 @pytest.mark.timeout(40)
+@pytest.mark.realtime
 def test_serve_radio_answers_scans_and_sigterm_writes_records(tmp_path: Path) -> None:
     radio_base = free_udp_block(2)
     sc = write_scenario(tmp_path, free_udp_block(2), free_udp_port())
@@ -419,7 +420,14 @@ def test_serve_radio_answers_scans_and_sigterm_writes_records(tmp_path: Path) ->
                 assert c.await_reply(scan.frame, b) is not None
             finally:
                 c.close()
-        time.sleep(0.8)  # a few frames resolve by their beacon window (1 s frames at 4x)
+        # the frames resolve by their beacon window (1 s frames at 4x): frame 2 begins once
+        # frames 0 and 1 have
+        c = RadioClient(f"udpout://127.0.0.1:{ports[0]}", sysid=1, timeout_s=30.0)
+        try:
+            later = c.scan(2)
+            assert later is not None and later.frame >= 2
+        finally:
+            c.close()
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=15)
     finally:

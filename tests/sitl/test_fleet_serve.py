@@ -21,6 +21,7 @@ from tests.harness.sitl import M, make_scenario
 pytestmark = pytest.mark.timeout(90)
 
 
+@pytest.mark.realtime
 def test_ten_vehicles_each_on_its_own_port(realtime) -> None:
     gcs_port = free_udp_port()
     gcs = mavutil.mavlink_connection(
@@ -57,6 +58,7 @@ def test_ten_vehicles_each_on_its_own_port(realtime) -> None:
         gcs.close()
 
 
+@pytest.mark.realtime
 def test_udpout_client_gets_answers_on_the_vehicle_port(realtime) -> None:
     rt = realtime(make_scenario(), 1.0)
     local = rt.fleet.endpoints[0].links[0].local
@@ -115,6 +117,7 @@ def test_serve_bad_scenario_is_one_clear_message(tmp_path: Path) -> None:
     )
 
 
+@pytest.mark.realtime
 def test_serve_link_loss_drops_datagrams_and_refuses_nonsense(tmp_path: Path) -> None:
     api = free_udp_block(1)
     sc = write_scenario(tmp_path, 1, api_base_port=api, gcs_port=free_udp_port())
@@ -143,6 +146,7 @@ def test_serve_link_loss_drops_datagrams_and_refuses_nonsense(tmp_path: Path) ->
     assert 0.35 < 1 - len(seqs) / sent < 0.65, (len(seqs), sent)
 
 
+@pytest.mark.realtime
 def test_serve_control_port_cuts_a_link_in_real_time(tmp_path: Path) -> None:
     """A harness outside the process blacks out vehicle 0's links over the control port;
     its client sees the heartbeats stop for the blackout, then come back."""
@@ -164,12 +168,20 @@ def test_serve_control_port_cuts_a_link_in_real_time(tmp_path: Path) -> None:
         assert control("fault 0 loss 2").startswith("error loss must be a probability")
         assert control("fault 0 wobble").startswith("error usage")
         assert control("step 1").startswith("error real time")
-        assert control("fault 0 blackout 4 API").startswith("ok ")  # 4 s simulated = 0.8 s
-        t_cut = time.monotonic()
-        arrivals = []
-        while time.monotonic() - t_cut < 2.5:
-            if conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2) is not None:
-                arrivals.append(time.monotonic() - t_cut)
+        reply = control("fault 0 blackout 4 API")
+        assert reply.startswith("ok ")
+        t_cut = float(reply.split()[1])  # the fleet's simulated time: dropped until t_cut + 4
+        stamps: list[float] = []  # simulated send times of what got through (time_boot_ms)
+        heartbeats_after = 0
+        deadline = time.monotonic() + 30.0  # 4 + 2 simulated seconds are 1.2 s at x5
+        while heartbeats_after < 2 and time.monotonic() < deadline:
+            m = conn.recv_match(blocking=True, timeout=0.5)
+            if m is None:
+                continue
+            if hasattr(m, "time_boot_ms"):
+                stamps.append(m.time_boot_ms / 1000.0)
+            elif m.get_type() == "HEARTBEAT" and stamps and stamps[-1] >= t_cut + 4.0:
+                heartbeats_after += 1  # sent after a message from after the blackout
         assert control("quit") == "bye"
         out, err = p.communicate(timeout=15)
     finally:
@@ -179,9 +191,11 @@ def test_serve_control_port_cuts_a_link_in_real_time(tmp_path: Path) -> None:
             p.kill()
     assert p.returncode == 0, err
     assert "control on udp" in out
-    # 1 Hz simulated = 0.2 s apart at x5; nothing for the 0.8 s of the blackout, then again
-    assert arrivals and arrivals[0] >= 0.6, arrivals
-    assert len(arrivals) >= 4, arrivals
+    # nothing the vehicle sent during the 4 simulated seconds got through, then it did again
+    ms = 1e-3  # time_boot_ms is whole milliseconds
+    during = [t for t in stamps if t_cut + ms < t < t_cut + 4.0 - ms]
+    assert not during, (t_cut, during[:5])
+    assert any(t >= t_cut + 4.0 for t in stamps) and heartbeats_after == 2, (t_cut, stamps[-5:])
 
 
 def test_serve_port_in_use_is_one_clear_message(tmp_path: Path) -> None:
@@ -195,6 +209,7 @@ def test_serve_port_in_use_is_one_clear_message(tmp_path: Path) -> None:
     assert "cannot bind" in err and str(base + 40) in err
 
 
+@pytest.mark.realtime
 def test_serve_sigterm_closes_cleanly_with_readable_tlogs(tmp_path: Path) -> None:
     base = free_udp_block(2)
     gcs = free_udp_port()
@@ -212,7 +227,6 @@ def test_serve_sigterm_closes_cleanly_with_readable_tlogs(tmp_path: Path) -> Non
             pytest.fail(f"no heartbeat from serve: {p.communicate()[1]}")
         conn.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
         assert conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=5) is not None
-        time.sleep(1.0)
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=15)
     finally:
@@ -281,6 +295,7 @@ def test_serve_lockstep_time_moves_only_when_told(tmp_path: Path) -> None:
         conn.close()
 
 
+@pytest.mark.realtime
 def test_realtime_loop_slips_instead_of_bursting_after_a_stall() -> None:
     """A fleet stalled for 0.5 s of wall time at x10 (5 s simulated) must not then run those
     5 s with no input in between: its clock slips, so clients see no setpoint gap."""

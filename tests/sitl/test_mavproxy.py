@@ -14,7 +14,7 @@ from pymavlink import mavutil
 
 from tests.harness.sitl import M, make_scenario
 
-pytestmark = pytest.mark.timeout(90)
+pytestmark = [pytest.mark.conformance, pytest.mark.realtime, pytest.mark.timeout(90)]
 MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
 if not MAVPROXY.exists() and shutil.which("mavproxy.py") is None:
     pytest.skip("MAVProxy is not installed", allow_module_level=True)

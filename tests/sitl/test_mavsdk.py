@@ -23,7 +23,7 @@ from mavsdk.plugins.telemetry import FlightMode  # noqa: E402
 from sitl.model.geodesy import ned_to_geodetic  # noqa: E402
 
 SPEEDUP = 3.0
-pytestmark = pytest.mark.timeout(150)
+pytestmark = [pytest.mark.conformance, pytest.mark.realtime, pytest.mark.timeout(150)]
 
 
 async def until(pred, wall_timeout_s: float, what: str, period_s: float = 0.05) -> None:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
+from collections.abc import Callable
 
 import pytest
 from pymavlink import mavutil
 
+from sitl.fleet import Fleet
 from tests.harness.sitl import M, Sim, make_scenario, square, upload
 
 pytestmark = pytest.mark.timeout(60)
@@ -91,10 +94,24 @@ def test_repeated_command_during_in_progress_is_temporarily_rejected(sim: Sim) -
     assert sim.ap.mode.name == "AUTO_LOITER"
 
 
+@pytest.mark.realtime
 def test_offboard_loss_timeout_scales_with_speedup(realtime) -> None:
+    """At 10x, a vehicle whose setpoints stop leaves OFFBOARD COM_OF_LOSS_T = 1 s of simulated
+    time after the last one (a 1 s wall timeout would be 10 simulated s): the mode and the
+    last setpoint's time are sampled in the fleet's thread at every physics step, so the
+    check holds at the physics step whatever the scheduler did to the client."""
     speedup = 10.0
-    rt = realtime(make_scenario(), speedup)
+    sc = make_scenario()
+    dt = 1.0 / sc.time.physics_hz
+    samples: list[tuple[float, str, float]] = []
+
+    def sample(fleet: Fleet) -> None:
+        ap = fleet.autopilots[0]
+        samples.append((fleet.t, ap.mode.name, ap.sp_time))
+
+    rt = realtime(sc, speedup, on_tick=sample)
     ap = rt.fleet.autopilots[0]
+    loss_s = ap.p("COM_OF_LOSS_T")
     c = mavutil.mavlink_connection(
         f"udpin:127.0.0.1:{rt.api_port}", source_system=255, dialect="common"
     )
@@ -106,25 +123,39 @@ def test_offboard_loss_timeout_scales_with_speedup(realtime) -> None:
                 0, 1, 1, 1, 3576, 0, 0, -3, 0, 0, 0, 0, 0, 0, 0, 0
             )
 
-        t_end = time.monotonic() + 0.3  # 3 simulated seconds at 100 Hz wall
-        while time.monotonic() < t_end:
-            sp()
-            time.sleep(0.01)
-        c.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
-        c.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
-        t_end = time.monotonic() + 1.0
-        while time.monotonic() < t_end:
-            sp()
-            time.sleep(0.01)
-        assert ap.mode.name == "OFFBOARD" and ap.armed
-        t_stop = time.monotonic()
-        while ap.mode.name == "OFFBOARD" and time.monotonic() - t_stop < 3.0:
-            time.sleep(0.005)
-        wall = time.monotonic() - t_stop
-        # COM_OF_LOSS_T = 1 s simulated = 0.1 s wall at 10x (a 1 s wall gap would be unscaled)
-        assert ap.mode.name == "AUTO_LOITER" and wall < 0.5
+        def stream(wall_s: float, until: Callable[[], bool] = lambda: False) -> None:
+            t_end = time.monotonic() + wall_s
+            while time.monotonic() < t_end and not until():
+                sp()
+                time.sleep(0.01)  # the stream's own pace: 100 Hz wall, 10 Hz simulated
+
+        stream(0.3)  # 3 simulated seconds of setpoints before asking for OFFBOARD
+        t_ask = time.monotonic() + 10.0
+        while not (ap.mode.name == "OFFBOARD" and ap.armed):
+            assert time.monotonic() < t_ask, "never armed in OFFBOARD"
+            c.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
+            c.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+            stream(0.5, lambda: ap.mode.name == "OFFBOARD" and ap.armed)
+        stream(0.5)
+        t_wait = time.monotonic() + 10.0  # the setpoints stop here
+        while samples[-1][1] == "OFFBOARD":  # as sampled after a step, not in mid-step
+            assert time.monotonic() < t_wait, "still in OFFBOARD without setpoints"
+            c.recv_match(blocking=True, timeout=0.05)
+        seen = list(samples)
     finally:
         c.close()
+    assert seen[-1][1] == "AUTO_LOITER"
+    losses = [
+        (t, t - sp_t)
+        for (_, was, _), (t, now, sp_t) in itertools.pairwise(seen)
+        if was == "OFFBOARD" and now != "OFFBOARD"
+    ]
+    assert losses, "no OFFBOARD exit was sampled"
+    # every exit: one loss timeout of simulated time after the last setpoint, give or take the
+    # physics steps: the step that decides runs on the time of the step before, and the first
+    # one strictly past the timeout (float sums of steps) may be the next
+    for t, gap in losses:
+        assert loss_s < gap <= loss_s + 2 * dt + 1e-9, (t, gap)
 
 
 def test_jump_loop_without_navigation_does_not_hang(sim: Sim) -> None:

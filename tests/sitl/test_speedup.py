@@ -87,6 +87,8 @@ def fly_mission(realtime, speedup: float) -> Track:
                 continue
             telemetry.append((m.time_boot_ms / 1000.0, m.x, m.y, m.z))
         assert ap.mission.state == M.MISSION_STATE_COMPLETE, "mission did not finish"
+        while truth[-1][4] != M.MISSION_STATE_COMPLETE:  # sampled after its step, too
+            c.recv_match(blocking=True, timeout=0.05)
         return np.array(list(truth)), np.array(telemetry)
     finally:
         c.close()
