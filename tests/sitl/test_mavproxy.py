@@ -57,6 +57,8 @@ class Proxy:
 
     def close(self) -> None:
         if self.p.poll() is None:
+            assert self.p.stdin is not None
+            self.p.stdin.close()  # the console's input loop ends at EOF (SIGTERM alone waits)
             self.p.terminate()
             try:
                 self.p.wait(timeout=10)
@@ -123,11 +125,10 @@ def test_mavproxy_signing_passphrase(realtime, tmp_path: Path) -> None:
     try:
         proxy.wait_for("Detected vehicle 1:1")
         proxy.send("long DO_SET_MODE 1 3 0")  # unsigned: refused, no ACK
-        time.sleep(1.0)
+        time.sleep(1.0)  # what must not happen has had time to (no event says it did not)
         assert ap.mode.name == "AUTO_LOITER"
         assert rt.fleet.endpoints[0].status.rejected_signing > 0
-        proxy.send("signing key uasnet-test")
-        time.sleep(0.5)
+        proxy.send("signing key uasnet-test")  # MAVProxy runs its input lines in order
         proxy.send("long DO_SET_MODE 1 3 0")
         proxy.wait_for("DO_SET_MODE: ACCEPTED")
         assert ap.mode.name == "POSCTL"

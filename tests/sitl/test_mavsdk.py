@@ -22,7 +22,9 @@ from mavsdk.plugins.telemetry import FlightMode  # noqa: E402
 
 from sitl.model.geodesy import ned_to_geodetic  # noqa: E402
 
-SPEEDUP = 3.0
+SPEEDUP = 5.0
+"""MAVSDK streams offboard setpoints at 20 Hz of wall time: at 5x that is 4 Hz of simulated
+time, twice the 2 Hz PX4 asks for to engage OFFBOARD."""
 pytestmark = [pytest.mark.conformance, pytest.mark.realtime, pytest.mark.timeout(150)]
 
 
@@ -34,6 +36,13 @@ async def until(pred, wall_timeout_s: float, what: str, period_s: float = 0.05) 
         if time.monotonic() > t_end:
             raise AssertionError(f"timed out waiting for {what}")
         await asyncio.sleep(period_s)
+
+
+async def sim_sleep(rt: RealtimeFleet, seconds: float) -> None:
+    """Wait `seconds` of the fleet's simulated time (however fast the machine serves it)."""
+    t_end = rt.fleet.t + seconds
+    while rt.fleet.t < t_end:
+        await asyncio.sleep(0.005)
 
 
 def mission_item(lat: float, lon: float, alt: float, speed: float) -> MissionItem:
@@ -86,14 +95,14 @@ async def fly(rt: RealtimeFleet) -> None:
         await until(at_10m, 30 * s + 10, "takeoff to 10 m")
         for _ in range(10):  # holds within 0.5 m
             assert abs((await tel.position()).relative_altitude_m - 10.0) < 0.5
-            await asyncio.sleep(0.2 * s)
+            await sim_sleep(rt, 0.2)
         assert await tel.in_air()
 
         # offboard velocity, then position (0.3 m acceptance, as PX4's own test)
         await off.set_velocity_ned(VelocityNedYaw(2.0, 1.0, 0.0, 0.0))
         await off.start()
         assert await off.is_active()
-        await asyncio.sleep(4 * s)
+        await sim_sleep(rt, 4.0)
         v = (await tel.position_velocity_ned()).velocity
         assert abs(v.north_m_s - 2.0) < 0.2 and abs(v.east_m_s - 1.0) < 0.2
         target = (15.0, -10.0, -12.0)
