@@ -157,7 +157,7 @@ def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
     from radio frame 5 on: the vehicle's failsafe holds, the companion sees the link go and
     come back, resumes OFFBOARD and flies the rest of the mission."""
     data = short_demo().model_dump(mode="json")
-    data["time"]["duration_s"] = 25.0
+    data["time"]["duration_s"] = 16.0
     data["fleet"]["count"] = 1
     sc = scenario_from_dict(data)
     base = free_udp_block(1)

@@ -279,7 +279,7 @@ def test_lockstep_run_for_returns_early_while_a_frame_is_held(tmp_path: Path) ->
 @pytest.mark.timeout(30)
 @pytest.mark.realtime
 def test_realtime_fleet_hosts_radio() -> None:
-    """Real time x2.5: the frames resolve by themselves; what the companions beaconed in time
+    """Real time x5: the frames resolve by themselves; what the companions beaconed in time
     is counted, a frame is skipped only when it had gone (tests.harness.radio)."""
     sc = short_demo(frames=8, altitude_m=6.0)
     fleet = make_fleet(sc, lockstep=False, start="airborne", seed=3)
@@ -291,7 +291,7 @@ def test_realtime_fleet_hosts_radio() -> None:
 
     def body() -> None:
         try:
-            fleet.run_realtime(ScaledClock(2.5, start_s=fleet.t), stop.is_set)
+            fleet.run_realtime(ScaledClock(5.0, start_s=fleet.t), stop.is_set)
         except BaseException as exc:
             errors.append(exc)
 

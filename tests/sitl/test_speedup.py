@@ -47,7 +47,7 @@ def fly_mission(realtime, speedup: float) -> Track:
     try:
         assert c.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
         o = ap.origin
-        pts = [(o[0] + 15, o[1]), (o[0] + 15, o[1] + 10)]
+        pts = [(o[0] + 8, o[1]), (o[0] + 8, o[1] + 5)]
         c.mav.mission_count_send(1, 1, len(pts), 0)
         for _ in pts:
             req = c.recv_match(type="MISSION_REQUEST_INT", blocking=True, timeout=5)
@@ -127,4 +127,4 @@ def test_track_at_10x_matches_1x(realtime) -> None:
     err_v = float(np.max(np.abs(a[:n, 3] - b[:n, 3])))
     assert err_h <= tol_h and err_v <= tol_v, f"error {err_h, err_v} m, one step {tol_h, tol_v} m"
     # both really flew the square's corner
-    assert np.max(a[:, 1]) > 14.0 and np.max(b[:, 2]) > 9.0
+    assert np.max(a[:, 1]) > 7.0 and np.max(b[:, 2]) > 4.0
