@@ -17,14 +17,11 @@ from __future__ import annotations
 import json
 import threading
 from pathlib import Path
-from typing import Any
 
 import pytest
 
 from autopilot_bridge.clock import ScaledClock as BridgeClock
-from autopilot_bridge.lockstep import LockstepClock
-from autopilot_bridge.radio import RadioClient
-from autopilot_bridge.runner import CompanionRunner, DecisionLog, RunnerError, RunnerOptions
+from autopilot_bridge.runner import CompanionRunner, DecisionLog, RunnerError
 from autopilot_bridge.vehicle import Vehicle
 from mavproto.px4_modes import Px4Mode
 from policies.runtime.loader import load_policy
@@ -32,9 +29,8 @@ from scenarios import Scenario, load_scenario, scenario_from_dict
 from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig
 from sitl.fleet_radio import FleetRadioConfig
-from sitl.lockstep import LockstepHub, bind_control
 from sitl.model.world import OUTCOME_NAMES, SUCCESS
-from sitl.radio.frames import FrameRecord
+from tests.harness.bridge import fly_lockstep
 from tests.harness.paths import SCENARIO_DIR
 from tests.harness.ports import free_udp_block
 from tests.harness.radio import TimedRadio, assert_real_time_frames_explained
@@ -55,98 +51,41 @@ def short_demo(problem: str = "packet_loss") -> Scenario:
     return scenario_from_dict(data)
 
 
-def fly(
-    sc: Scenario, policy: str, tmp_path: Path, radio_sc: Scenario | None = None
-) -> tuple[dict[int, Any], dict[int, Exception], list[FrameRecord], list[int]]:
-    """A lockstep mission, one companion thread per UAV: their reports, errors, the radio's
-    frame records and what each vehicle's API link streams LOCAL_POSITION_NED (32) at (us)."""
-    base = free_udp_block(sc.fleet.count)
-    cfg = FleetConfig(api_base_port=base, api_local_base=0, gcs_link=False, seed=3)
-    radio_cfg = FleetRadioConfig(base_port=0, lockstep=True, start="offboard")
-    fleet = Fleet(radio_sc or sc, cfg, radio=radio_cfg)
-    assert fleet.radio is not None
-    control = bind_control("127.0.0.1", 0)
-    hub = LockstepHub(fleet, control, expected=sc.fleet.count)
-    stop = threading.Event()
-    th = threading.Thread(target=hub.serve, args=(stop.is_set,), daemon=True)
-    reports: dict[int, Any] = {}
-    errors: dict[int, Exception] = {}
-
-    def companion(k: int, radio_at: tuple[str, int]) -> None:
-        clock = LockstepClock(control.getsockname(), k)
-        radio = RadioClient(f"udpout://{radio_at[0]}:{radio_at[1]}", sysid=1 + k, clock=clock)
-        try:
-            with Vehicle.connect(f"udpin://127.0.0.1:{base + k}", timeout_s=20, clock=clock) as v:
-                runner = CompanionRunner(
-                    sc, k, v, radio, load_policy(policy, sc), clock,
-                    DecisionLog(tmp_path / f"uav{k}.jsonl"), RunnerOptions(lockstep=True),
-                )  # fmt: skip
-                reports[k] = runner.run()
-        except Exception as exc:  # reported by the test
-            errors[k] = exc
-        finally:
-            radio.close()
-            clock.close()
-
-    th.start()
-    workers = [
-        threading.Thread(target=companion, args=(k, fleet.radio.addresses[k]))
-        for k in range(sc.fleet.count)
-    ]
-    try:
-        for w in workers:
-            w.start()
-        for w in workers:
-            w.join(timeout=90)
-    finally:
-        stop.set()
-        th.join(timeout=10)
-        records = list(fleet.radio.records)
-        intervals = [ep.streams[id(ep.links[0])].interval_us(32) for ep in fleet.endpoints]
-        control.close()
-        fleet.close()
-    return reports, errors, records, intervals
-
-
-def decisions(tmp_path: Path, k: int) -> list[dict[str, Any]]:
-    return [json.loads(x) for x in (tmp_path / f"uav{k}.jsonl").read_text().splitlines()]
-
-
 @pytest.mark.parametrize(("problem", "policy"), [("packet_loss", "lqca"), ("aoi", "max_aoi")])
 def test_companions_fly_a_short_mission(tmp_path: Path, problem: str, policy: str) -> None:
     sc = short_demo(problem)
-    reports, errors, records, intervals = fly(sc, policy, tmp_path)
-    assert not errors, errors
+    run = fly_lockstep(sc, policy, tmp_path, FleetConfig(seed=3))
+    assert not run.errors, run.errors
     physics_hz = sc.time.physics_hz
     # lockstep: LOCAL_POSITION_NED at twice the physics rate, so that every step sends one
-    assert intervals == [round(1e6 / (2 * physics_hz))] * 3
-    assert sorted(reports) == [0, 1, 2]
-    assert [r.frame for r in records] == list(range(sc.frames))
-    for k, rep in reports.items():
+    assert run.intervals == [round(1e6 / (2 * physics_hz))] * 3
+    assert sorted(run.reports) == [0, 1, 2]
+    assert [r.frame for r in run.records] == list(range(sc.frames))
+    for k, rep in run.reports.items():
         assert rep.frames == sc.frames and rep.missed == 0, (k, rep)
         assert rep.ended == "completed"
-        lines = decisions(tmp_path, k)
+        lines = run.decisions(k)
         assert [d["frame"] for d in lines] == list(range(sc.frames))
         assert all(d["uav"] == k for d in lines)
         # it really flew the mission altitude and the decisions reached the radio
         assert all(abs(d["position_ned_m"][2] + sc.fleet.altitude_m) < 3.0 for d in lines)
-        for d, r in zip(lines, records, strict=True):
+        for d, r in zip(lines, run.records, strict=True):
             assert r.beaconed[k]
             assert d["sensor"] == int(r.action.sensor[0, k])
             assert d["outcome"] == OUTCOME_NAMES[int(r.result.outcome[0, k])]
             assert d["packets"] == int(r.result.packets[0, k])
-    delivered = sum(rep.deliveries for rep in reports.values())
+    delivered = sum(rep.deliveries for rep in run.reports.values())
     assert delivered > 0
-    assert delivered == sum(int((r.result.outcome == SUCCESS).sum()) for r in records)
+    assert delivered == sum(int((r.result.outcome == SUCCESS).sum()) for r in run.records)
 
 
 def test_a_radio_for_another_scenario_is_refused(tmp_path: Path) -> None:
     sc = short_demo()
     other = scenario_from_dict({**sc.model_dump(mode="json"), "sensors": {
         **sc.model_dump(mode="json")["sensors"], "count": 12}})  # fmt: skip
-    reports, errors, _, _ = fly(sc, "chsa", tmp_path, radio_sc=other)
-    assert sorted(errors) == [0, 1, 2] and not reports
-    for exc in errors.values():
+    run = fly_lockstep(sc, "chsa", tmp_path, FleetConfig(seed=3), radio_sc=other)
+    assert sorted(run.errors) == [0, 1, 2] and not run.reports
+    for exc in run.errors.values():
         assert isinstance(exc, RunnerError)
         assert "sensors: radio 12, scenario 30" in str(exc)
 
@@ -216,7 +155,7 @@ def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
     assert dropped.dropped_in > 20 and dropped.dropped_out > 50  # 4 s of setpoints, telemetry
     assert rep.link_losses == 1 and rep.ended == "completed"
     assert rep.frames + rep.missed == sc.frames
-    lines = decisions(tmp_path, 0)
+    lines = [json.loads(x) for x in (tmp_path / "uav0.jsonl").read_text().splitlines()]
     assert [d["frame"] for d in lines] == sorted({d["frame"] for d in lines})
     assert len(lines) == rep.frames
     assert [r.frame for r in fleet.radio.records] == list(range(sc.frames))

@@ -1,4 +1,5 @@
-"""The bridge tests' harness: an in-process SITL fleet on loopback, lockstep or real time.
+"""The bridge tests' harness: an in-process SITL fleet on loopback, lockstep or real time, and
+a whole lockstep mission in one process (`fly_lockstep`).
 
 Lockstep: the bridge runs on `SimClock`, whose `wait` steps the fleet, so bridge
 timeouts are simulated seconds and every run is deterministic. Real time: the
@@ -8,15 +9,25 @@ time.monotonic. Ports are ephemeral (bound to 0 or probed free), 127.0.0.1 only.
 
 from __future__ import annotations
 
+import json
 import threading
+from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 from autopilot_bridge.connection import Connection
+from autopilot_bridge.lockstep import LockstepClock
+from autopilot_bridge.radio import RadioClient
+from autopilot_bridge.runner import CompanionRunner, DecisionLog, RunnerOptions, RunReport
 from autopilot_bridge.vehicle import Vehicle
+from policies.runtime.loader import load_policy
 from scenarios import Scenario
 from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig
-from tests.harness.ports import free_udp_port
+from sitl.fleet_radio import FleetRadioConfig
+from sitl.lockstep import LockstepHub, bind_control
+from sitl.radio.frames import FrameRecord
+from tests.harness.ports import free_udp_block, free_udp_port
 from tests.harness.sitl import make_scenario
 
 
@@ -129,3 +140,83 @@ class RealtimeSim:
         self._stop.set()
         self._thread.join(5.0)
         self.fleet.close()
+
+
+@dataclass
+class LockstepMission:
+    """What an in-process lockstep mission left: per UAV the runner's report or its error, the
+    radio's frame records, what each vehicle's API link streams LOCAL_POSITION_NED (32) at (us),
+    and where each UAV's decision log is."""
+
+    reports: dict[int, RunReport]
+    errors: dict[int, Exception]
+    records: list[FrameRecord]
+    intervals: list[int]
+    logs: dict[int, Path]
+
+    def decisions(self, k: int) -> list[dict[str, Any]]:
+        return [json.loads(x) for x in self.logs[k].read_text().splitlines()]
+
+
+def fly_lockstep(
+    sc: Scenario,
+    policy: str,
+    log_dir: Path,
+    config: FleetConfig | None = None,
+    radio: FleetRadioConfig | None = None,
+    radio_sc: Scenario | None = None,
+    join_s: float = 90.0,
+) -> LockstepMission:
+    """A lockstep mission in one process, as `uasnet mission run --lockstep` flies it in
+    several: the fleet with its radios driven by a LockstepHub in a thread, one companion
+    thread per UAV (CompanionRunner on the bridge's LockstepClock). `config` (default: the
+    scenario's, on free ports) may say where; `radio` (default: lockstep, starting once every
+    vehicle is in OFFBOARD) which episode; `radio_sc` gives the radio another scenario."""
+    n = sc.fleet.count
+    base = free_udp_block(n)
+    config = config or FleetConfig.from_scenario(sc)
+    config = replace(config, api_base_port=base, api_local_base=0, gcs_link=False)
+    radio = radio or FleetRadioConfig(base_port=0, lockstep=True, start="offboard")
+    fleet = Fleet(radio_sc or sc, config, radio=radio)
+    assert fleet.radio is not None
+    control = bind_control("127.0.0.1", 0)
+    hub = LockstepHub(fleet, control, expected=n)
+    stop = threading.Event()
+    hub_thread = threading.Thread(target=hub.serve, args=(stop.is_set,), daemon=True)
+    reports: dict[int, RunReport] = {}
+    errors: dict[int, Exception] = {}
+    logs = {k: log_dir / f"uav{k}.jsonl" for k in range(n)}
+
+    def companion(k: int, radio_at: tuple[str, int]) -> None:
+        clock = LockstepClock(control.getsockname(), k)
+        client = RadioClient(f"udpout://{radio_at[0]}:{radio_at[1]}", sysid=1 + k, clock=clock)
+        try:
+            with Vehicle.connect(f"udpin://127.0.0.1:{base + k}", timeout_s=20, clock=clock) as v:
+                runner = CompanionRunner(
+                    sc, k, v, client, load_policy(policy, sc), clock, DecisionLog(logs[k]),
+                    RunnerOptions(lockstep=True),
+                )  # fmt: skip
+                reports[k] = runner.run()
+        except Exception as exc:  # reported by the caller
+            errors[k] = exc
+        finally:
+            client.close()
+            clock.close()
+
+    hub_thread.start()
+    workers = [
+        threading.Thread(target=companion, args=(k, fleet.radio.addresses[k])) for k in range(n)
+    ]
+    try:
+        for w in workers:
+            w.start()
+        for w in workers:
+            w.join(timeout=join_s)
+    finally:
+        stop.set()
+        hub_thread.join(timeout=10)
+        records = list(fleet.radio.records)
+        intervals = [ep.streams[id(ep.links[0])].interval_us(32) for ep in fleet.endpoints]
+        control.close()
+        fleet.close()
+    return LockstepMission(reports, errors, records, intervals, logs)

@@ -68,7 +68,12 @@ def start_mission(
     while not (partial.exists() and len(partial.read_text().splitlines()) >= frames):
         if time.monotonic() - t0 > 90 or proc.poll() is not None:
             proc.kill()
-            raise AssertionError("the mission never got going")
+            stdout, stderr = proc.communicate()
+            logs = "".join(
+                f"\n--- {p.name}:\n{p.read_text(errors='replace')[-2000:]}"
+                for p in sorted((out / "logs").glob("*.log"))
+            )
+            raise AssertionError(f"the mission never got going:\n{stdout}{stderr}{logs}")
         time.sleep(0.05)
     return proc, radio_base_port(cmd)
 
