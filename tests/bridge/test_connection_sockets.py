@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import socket
-import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
@@ -67,8 +66,8 @@ def test_udpout_to_the_vehicle_port(sim: LockstepSim) -> None:
 
 
 def test_no_vehicle_is_a_clear_error_not_a_hang() -> None:
-    conn = Connection(f"udpin://127.0.0.1:{free_udp_port()}")
-    t0 = time.monotonic()
+    clock = ManualClock()  # its waits move it at once: the timeout is what ends the wait
+    conn = Connection(f"udpin://127.0.0.1:{free_udp_port()}", clock=clock)
     try:
         with pytest.raises(
             VehicleNotFound, match=r"no autopilot heartbeat on udpin://127\.0\.0\.1"
@@ -76,7 +75,7 @@ def test_no_vehicle_is_a_clear_error_not_a_hang() -> None:
             conn.wait_for_vehicle(0.5)
     finally:
         conn.close()
-    assert time.monotonic() - t0 < 2.0
+    assert clock.now() == pytest.approx(0.5, abs=0.1)  # gave up at its timeout
 
 
 def test_port_in_use_and_missing_serial_device() -> None:

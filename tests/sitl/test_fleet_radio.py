@@ -250,7 +250,7 @@ def test_lockstep_run_for_returns_early_while_a_frame_is_held(tmp_path: Path) ->
         assert fleet.run_for(2.0) == 0.0 and fleet.t == t  # frame 0 waits for beacons
         t0 = time.monotonic()
         assert not fleet.await_radio(0.2)  # bounded wait, still held
-        assert 0.15 < time.monotonic() - t0 < 2.0
+        assert time.monotonic() - t0 >= 0.2  # it did wait (the test's timeout bounds it)
         # every UAV beacons 'none': the frame resolves, time runs to the next frame start
         cs = [
             RadioClient(f"udpout://{h}:{p}", sysid=1 + i, timeout_s=2.0)

@@ -214,16 +214,13 @@ def test_a_radio_frame_every_companion_waits_on_is_forced() -> None:
 
 
 def test_lockstep_clock_reports_a_fleet_that_went_away() -> None:
-    import time
 
     r = HubRig(count=1, expected=1)
     clock = LockstepClock(("127.0.0.1", r.port), 0)
     try:
         clock.wait(0.1)
         r.close()  # the fleet process ends: its control port closes
-        t0 = time.monotonic()
-        with pytest.raises(LockstepError, match="is gone"):
-            clock.wait(0.1)
-        assert time.monotonic() - t0 < 2.0  # not the 120 s wake timeout
+        with pytest.raises(LockstepError, match="is gone"):  # not "did not wake us within"
+            clock.wait(0.1)  # (the 120 s wake timeout): the closed port is seen at once
     finally:
         clock.close()
