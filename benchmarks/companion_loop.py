@@ -44,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mission_common import mission_command  # noqa: E402
 
-from tests.helpers import free_udp_block  # noqa: E402
+from tests.harness.ports import free_udp_block  # noqa: E402
 
 CLI = [sys.executable, "-m", "uasnet"]
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"

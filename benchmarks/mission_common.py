@@ -9,7 +9,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
-from tests.helpers import free_udp_block  # noqa: E402
+from tests.harness.ports import free_udp_block  # noqa: E402
 
 
 def mission_command(scenario_path: str, out: Path, n_uav: int, *extra: str) -> list[str]:

@@ -8,7 +8,7 @@ import pytest
 
 from tests.harness.sitl import M, Sim
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(60)]
 ACCEPTED, TEMP, DENIED, UNSUPPORTED = 0, 1, 2, 3
 
 

@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from tests.harness.sitl import M, Sim
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(120)]
 HANDLED = [
     mav.MAVLink_command_long_message,
     mav.MAVLink_command_int_message,

@@ -8,7 +8,7 @@ import pytest
 
 from tests.harness.sitl import M, Sim, make_scenario
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(60)]
 
 
 def test_heartbeat_identity_px4(sim: Sim) -> None:

@@ -8,7 +8,7 @@ import pytest
 
 from tests.harness.sitl import M, Sim, do_item, square, upload, wp_item
 
-pytestmark = pytest.mark.timeout(90)
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(90)]
 
 
 def download(sim: Sim, mission_type: int = 0) -> list:

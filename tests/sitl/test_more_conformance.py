@@ -13,7 +13,7 @@ from pymavlink import mavutil
 from sitl.fleet import Fleet
 from tests.harness.sitl import M, Sim, make_scenario, square, upload
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(60)]
 
 
 def test_legacy_set_mode_message_is_acked(sim: Sim) -> None:

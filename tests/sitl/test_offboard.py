@@ -8,7 +8,7 @@ import pytest
 
 from tests.harness.sitl import M, Sim
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(60)]
 VEL = 0b0000_1101_1100_0111  # 3527: velocity only (yaw and yaw rate ignored)
 POS = 0b0000_1101_1111_1000  # 3576: position only
 POS_VEL = 0b0000_1101_1100_0000  # position + velocity feed-forward

@@ -7,7 +7,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from tests.harness.sitl import M, Sim
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(60)]
 KEY = bytes(range(32))
 OTHER = bytes(range(1, 33))
 
