@@ -1,15 +1,44 @@
-"""Free UDP ports on 127.0.0.1 (probed, then released: a test binds them right after)."""
+"""Free UDP ports on 127.0.0.1 (probed, then released: the process that binds them comes later).
+
+A probed port stays free only until someone else binds it. The kernel hands out ports to
+every `bind(port 0)` from its ephemeral range (/proc/sys/net/ipv4/ip_local_port_range), and
+those happen all the time here (every test socket, every other suite running beside this
+one), so the ports are drawn at random below that range instead, where nobody gets a port
+without asking for it by number; only when there is no room below it do they come from the
+kernel.
+"""
 
 from __future__ import annotations
 
+import random
 import socket
+from pathlib import Path
+
+LOWEST = 20_000
+"""Clear of the well-known MAVLink ports (14540-14600, 14550, 18570-18600)."""
+OFFSET_ROOM = 4_100
+"""Room above a block for the offsets a SITL adds to it (PX4's API + 40, GCS + 4020)."""
+AVOID = range(24_590, 24_620)
+"""The sensor radio's default ports (24600 + k)."""
+_draw = random.SystemRandom()
+
+
+def _ephemeral_low() -> int:
+    try:
+        return int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32_768  # Linux's default
+
+
+def _kernel_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
 
 
 def free_udp_port() -> int:
     """One free UDP port on 127.0.0.1."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    return free_udp_block(1)
 
 
 def free_udp_block(n: int, taken: set[int] | None = None, attempts: int = 200) -> int:
@@ -17,12 +46,11 @@ def free_udp_block(n: int, taken: set[int] | None = None, attempts: int = 200) -
     none of them in `taken`, which gets them added (so one caller never hands out a port
     twice)."""
     taken = set() if taken is None else taken
+    top = _ephemeral_low() - OFFSET_ROOM - n
     for _ in range(attempts):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = int(s.getsockname()[1])
+        base = _draw.randrange(LOWEST, top) if top > LOWEST else _kernel_port()
         ports = set(range(base, base + n))
-        if base + n >= 65000 or ports & taken:
+        if base + n >= 65000 or ports & taken or any(p in AVOID for p in ports):
             continue
         socks = []
         try:
