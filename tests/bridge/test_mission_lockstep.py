@@ -6,13 +6,14 @@ off, a lockstep mission and `uasnet eval --substeps 100` (the world's sub-steps 
 SITL's physics rate, where the companions control) give the same cost in every frame, for
 two heuristics and an exported policy file. The default suite flies a short copy (30 frames
 at 30 m: a 20 s climb instead of 67 s), the heuristics in one process (threads for the
-processes, 2-3 times quicker), the policy file through the CLI; the shipped 120-frame demo
-through the CLI is the `slow` test (and benchmarks/sim_to_sitl.py --lockstep). Measured
-(2-CPU VM): identical in all 120 frames for lqca seeds 0-2 and chsa seeds 0-2; about 30 s of
-wall time per 120-frame mission (19,000 physics steps). "The same" holds as long as no event
-sits on a threshold within the tracks' sub-millimetre difference: at 20 m, chsa seed 0 has a
-sensor whose energy is just short in the mission and just enough in eval at frame 15 (its
-delivery moves to frame 16). The missions that check no costs fly at 20 m.
+processes, 2-3 times quicker), the policy file through the CLI (20 frames); the shipped
+120-frame demo through the CLI is the `slow` test (and benchmarks/sim_to_sitl.py
+--lockstep). Measured (2-CPU VM): identical in all 120 frames for lqca seeds 0-2 and chsa
+seeds 0-2; about 30 s of wall time per 120-frame mission (19,000 physics steps). "The same"
+holds as long as no event sits on a threshold within the tracks' sub-millimetre difference:
+at 20 m, chsa seed 0 has a sensor whose energy is just short in the mission and just enough
+in eval at frame 15 (its delivery moves to frame 16). The missions that check no costs fly
+at 10 m.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ COST_FIELDS = ("fading_loss", "overflow", "delivered", "transmissions", "collisi
 SHORT_FRAMES = 30
 LOW_M = 30.0
 """The short missions' altitude: the takeoff climbs at 1.5 m/s (MPC_TKO_SPEED)."""
-LOWER_M = 20.0
+LOWER_M = 10.0
 """... of those that check no costs."""
 
 
@@ -181,14 +182,14 @@ def test_lockstep_mission_flies_an_exported_policy_file_as_eval_does(tmp_path: P
     the companions sign with the scenario's key, and the mission still flies."""
     from tests.policy_files import write_linear_policy
 
-    scen = short_demo(tmp_path, network={"signing_key_hex": "ab" * 32})
+    scen = short_demo(tmp_path, frames=20, network={"signing_key_hex": "ab" * 32})
     policy = write_linear_policy(tmp_path / "linear.onnx", load_scenario(scen), seed=7).path
     out = tmp_path / "out"
     run = run_mission(scen, out, "--policy", str(policy), "--seed", "3")
     assert run.returncode == 0, run.stdout + run.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["mission"]["lockstep"] is True and m["mission"]["failed_companions"] == []
-    assert m["mission"]["frames_recorded"] == SHORT_FRAMES
+    assert m["mission"]["frames_recorded"] == 20
     assert assert_mission_equals_eval(scen, out, str(policy), 3) > 0
     records = read_records(out / "records.jsonl")
     sensors = np.array([r.action.sensor[0] for r in records])

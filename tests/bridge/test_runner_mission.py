@@ -43,7 +43,7 @@ def short_demo(problem: str = "packet_loss") -> Scenario:
     name = "demo.yaml" if problem == "packet_loss" else "mfhppo_paper.yaml"
     data = load_scenario(SCENARIO_DIR / name).model_dump(mode="json")
     data["time"]["duration_s"] = 12.0
-    data["fleet"]["altitude_m"] = 20.0
+    data["fleet"]["altitude_m"] = 10.0
     data["fleet"]["count"] = 3
     if problem == "aoi":
         data["sensors"]["count"] = 30

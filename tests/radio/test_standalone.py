@@ -28,7 +28,7 @@ problem: packet_loss
 area: {size_m: [600, 600]}
 time: {duration_s: 10}
 sensors: {count: 30, seed: 7}
-fleet: {count: 2, altitude_m: 20, trajectory: {kind: lawnmower, waypoints: 20},
+fleet: {count: 2, altitude_m: 10, trajectory: {kind: lawnmower, waypoints: 20},
         start: trajectory}
 policy: {default: lqca}
 run: {seed: 1}
