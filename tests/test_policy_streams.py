@@ -11,7 +11,7 @@ import pytest
 from policies.runtime.loader import load_policy
 from sitl.model.seeds import POLICY_STREAM, PolicyRng, episode_seeds, policy_stream
 from sitl.model.world import World
-from tests.helpers import make_scenario
+from tests.harness.world import make_scenario
 
 RANDOM_POLICIES = [("packet_loss", "rsa"), ("aoi", "rstd")]
 

@@ -20,9 +20,9 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-from tests.conftest import ROOT
+from tests.harness.paths import ROOT
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
+pytestmark = [pytest.mark.slow, pytest.mark.realtime, pytest.mark.timeout(900)]
 POLICY = "lqca"
 SEEDS = range(5)
 TOLERANCE = 0.10

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.bridge.test_mission_lockstep import quiet_demo, start_mission
+from tests.harness.mission import quiet_demo, start_mission
 
 pytestmark = [
     pytest.mark.timeout(180),
@@ -43,7 +43,7 @@ def alive(pid: int) -> bool:
 
 
 def test_no_child_outlives_a_killed_mission(tmp_path: Path) -> None:
-    scen = quiet_demo(tmp_path, duration_s=60.0)
+    scen = quiet_demo(tmp_path, time={"duration_s": 60.0})
     proc, _ = start_mission(scen, tmp_path / "out", uav=0, frames=2)
     kids = children_of(proc.pid)
     assert len(kids) == 4, kids  # the fleet and three companions

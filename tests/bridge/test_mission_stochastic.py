@@ -16,7 +16,7 @@ from policies.evaluate import run_episodes
 from scenarios import load_scenario
 from sitl.model.seeds import episode_seeds
 from sitl.records import read_records
-from tests.bridge.test_mission_lockstep import COST_FIELDS, mission, quiet_demo
+from tests.harness.mission import COST_FIELDS, quiet_demo, run_mission
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -24,7 +24,7 @@ pytestmark = pytest.mark.timeout(300)
 def short_mission_scenario(tmp_path: Path, problem: str) -> Path:
     """demo.yaml, quiet (no GPS noise, no wind), 20 frames, flown at 30 m (a short climb);
     for the AoI problem the UAVs fly the policy's velocity instead of the lawnmower."""
-    path = quiet_demo(tmp_path, duration_s=20.0)
+    path = quiet_demo(tmp_path, time={"duration_s": 20.0})
     data = yaml.safe_load(path.read_text())
     data["problem"] = problem
     data["fleet"]["altitude_m"] = 30.0
@@ -50,7 +50,7 @@ def test_random_policies_fly_as_eval_draws(
 ) -> None:
     scen = short_mission_scenario(tmp_path, problem)
     out = tmp_path / "out"
-    run = mission(scen, out, "--policy", policy, "--seed", str(seed))
+    run = run_mission(scen, out, "--policy", policy, "--seed", str(seed))
     assert run.returncode == 0, run.stdout + run.stderr
 
     sc = load_scenario(scen)

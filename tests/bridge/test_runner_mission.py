@@ -1,6 +1,16 @@
 """The companion runner end to end: one companion per UAV (threads here, processes in a
-mission) flies a short demo mission against the SITL fleet hosting the sensor radios, in
-real time x10, over loopback UDP."""
+mission) flies a short demo mission against the SITL fleet hosting the sensor radios, over
+loopback UDP.
+
+In lockstep (the fleet driven by a LockstepHub, each companion on the bridge's
+LockstepClock) a mission is deterministic: every companion decides and beacons in every
+frame, and the tests say so exactly. In real time (x10, the link-loss test) how late a
+companion wakes up is the machine's business, so that test counts on no beacon making its
+window; it checks what the mechanism guarantees instead (tests.harness.radio: every beacon
+sent early enough for the fleet's burst bound was counted, every skipped frame had gone
+when its scan was asked for), from the fleet's simulated time noted by the companion's
+radio client right after each scan request and beacon.
+"""
 
 from __future__ import annotations
 
@@ -11,29 +21,29 @@ from pathlib import Path
 import pytest
 
 from autopilot_bridge.clock import ScaledClock as BridgeClock
-from autopilot_bridge.radio import RadioClient
-from autopilot_bridge.runner import CompanionRunner, DecisionLog, RunnerError, RunnerOptions
+from autopilot_bridge.runner import CompanionRunner, DecisionLog, RunnerError
 from autopilot_bridge.vehicle import Vehicle
+from mavproto.px4_modes import Px4Mode
 from policies.runtime.loader import load_policy
-from scenarios import load_scenario, scenario_from_dict
+from scenarios import Scenario, load_scenario, scenario_from_dict
 from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig
 from sitl.fleet_radio import FleetRadioConfig
-from tests.conftest import SCENARIO_DIR
-from tests.helpers import free_udp_block
+from sitl.model.world import OUTCOME_NAMES, SUCCESS
+from tests.harness.bridge import fly_lockstep
+from tests.harness.paths import SCENARIO_DIR
+from tests.harness.ports import free_udp_block
+from tests.harness.radio import TimedRadio, assert_real_time_frames_explained
 
 SPEEDUP = 10.0
-POSITION_HZ = 20.0
-"""Below the runner's 50 Hz default: here the fleet and three companions share one process
-(threads) and so one GIL, where a mission gives each its own process."""
 pytestmark = pytest.mark.timeout(120)
 
 
-def short_demo(problem: str = "packet_loss"):
+def short_demo(problem: str = "packet_loss") -> Scenario:
     name = "demo.yaml" if problem == "packet_loss" else "mfhppo_paper.yaml"
     data = load_scenario(SCENARIO_DIR / name).model_dump(mode="json")
     data["time"]["duration_s"] = 12.0
-    data["fleet"]["altitude_m"] = 20.0
+    data["fleet"]["altitude_m"] = 10.0
     data["fleet"]["count"] = 3
     if problem == "aoi":
         data["sensors"]["count"] = 30
@@ -41,110 +51,82 @@ def short_demo(problem: str = "packet_loss"):
     return scenario_from_dict(data)
 
 
-def fly(sc, policy: str, tmp_path: Path, radio_sc=None):
-    base = free_udp_block(sc.fleet.count)
-    cfg = FleetConfig(api_base_port=base, api_local_base=0, gcs_link=False, seed=3)
-    fleet = Fleet(radio_sc or sc, cfg, radio=FleetRadioConfig(base_port=0, lockstep=False))
-    stop = threading.Event()
-    th = threading.Thread(
-        target=fleet.run_realtime, args=(ScaledClock(SPEEDUP), stop.is_set), daemon=True
-    )
-    reports, errors = {}, {}
-
-    def companion(k: int) -> None:
-        clock = BridgeClock(SPEEDUP)
-        host, port = fleet.radio.addresses[k]
-        radio = RadioClient(f"udpout://{host}:{port}", sysid=1 + k, clock=clock)
-        try:
-            with Vehicle.connect(f"udpin://127.0.0.1:{base + k}", timeout_s=20, clock=clock) as v:
-                runner = CompanionRunner(
-                    sc, k, v, radio, load_policy(policy, sc), clock,
-                    DecisionLog(tmp_path / f"uav{k}.jsonl"),
-                    RunnerOptions(position_hz=POSITION_HZ),
-                )  # fmt: skip
-                reports[k] = runner.run()
-        except Exception as exc:  # reported by the test below
-            errors[k] = exc
-        finally:
-            radio.close()
-
-    th.start()
-    workers = [threading.Thread(target=companion, args=(k,)) for k in range(sc.fleet.count)]
-    try:
-        for w in workers:
-            w.start()
-        for w in workers:
-            w.join(timeout=90)
-    finally:
-        stop.set()
-        th.join(timeout=10)
-        records = list(fleet.radio.records)
-        # what each vehicle's API link streams LOCAL_POSITION_NED (32) at, in microseconds
-        intervals = [ep.streams[id(ep.links[0])].interval_us(32) for ep in fleet.endpoints]
-        fleet.close()
-    return reports, errors, records, intervals
-
-
 @pytest.mark.parametrize(("problem", "policy"), [("packet_loss", "lqca"), ("aoi", "max_aoi")])
 def test_companions_fly_a_short_mission(tmp_path: Path, problem: str, policy: str) -> None:
     sc = short_demo(problem)
-    reports, errors, records, intervals = fly(sc, policy, tmp_path)
-    assert not errors, errors
-    assert intervals == [50_000] * 3  # the runner asked for its position at POSITION_HZ
-    assert sorted(reports) == [0, 1, 2]
-    for k, rep in reports.items():
-        # real time: a companion that falls behind skips a frame rather than deciding late
-        assert rep.frames + rep.missed == sc.frames and rep.missed <= 2, (k, rep)
+    run = fly_lockstep(sc, policy, tmp_path, FleetConfig(seed=3))
+    assert not run.errors, run.errors
+    physics_hz = sc.time.physics_hz
+    # lockstep: LOCAL_POSITION_NED at twice the physics rate, so that every step sends one
+    assert run.intervals == [round(1e6 / (2 * physics_hz))] * 3
+    assert sorted(run.reports) == [0, 1, 2]
+    assert [r.frame for r in run.records] == list(range(sc.frames))
+    for k, rep in run.reports.items():
+        assert rep.frames == sc.frames and rep.missed == 0, (k, rep)
         assert rep.ended == "completed"
-        lines = [json.loads(x) for x in (tmp_path / f"uav{k}.jsonl").read_text().splitlines()]
-        frames = [d["frame"] for d in lines]
-        assert len(frames) == rep.frames and frames == sorted(set(frames))
-        assert frames[-1] == sc.frames - 1
+        lines = run.decisions(k)
+        assert [d["frame"] for d in lines] == list(range(sc.frames))
         assert all(d["uav"] == k for d in lines)
         # it really flew the mission altitude and the decisions reached the radio
         assert all(abs(d["position_ned_m"][2] + sc.fleet.altitude_m) < 3.0 for d in lines)
-    assert len(records) == sc.frames
-    beaconed = sum(int(sum(r.beaconed)) for r in records)
-    assert beaconed >= 0.8 * sc.frames * sc.fleet.count  # real time: a late beacon may miss
-    delivered = sum(rep.deliveries for rep in reports.values())
+        for d, r in zip(lines, run.records, strict=True):
+            assert r.beaconed[k]
+            assert d["sensor"] == int(r.action.sensor[0, k])
+            assert d["outcome"] == OUTCOME_NAMES[int(r.result.outcome[0, k])]
+            assert d["packets"] == int(r.result.packets[0, k])
+    delivered = sum(rep.deliveries for rep in run.reports.values())
     assert delivered > 0
-    assert delivered == sum(int((r.result.outcome == 1).sum()) for r in records)
+    assert delivered == sum(int((r.result.outcome == SUCCESS).sum()) for r in run.records)
 
 
 def test_a_radio_for_another_scenario_is_refused(tmp_path: Path) -> None:
     sc = short_demo()
     other = scenario_from_dict({**sc.model_dump(mode="json"), "sensors": {
         **sc.model_dump(mode="json")["sensors"], "count": 12}})  # fmt: skip
-    reports, errors, _, _ = fly(sc, "chsa", tmp_path, radio_sc=other)
-    assert sorted(errors) == [0, 1, 2] and not reports
-    for exc in errors.values():
+    run = fly_lockstep(sc, "chsa", tmp_path, FleetConfig(seed=3), radio_sc=other)
+    assert sorted(run.errors) == [0, 1, 2] and not run.reports
+    for exc in run.errors.values():
         assert isinstance(exc, RunnerError)
         assert "sensors: radio 12, scenario 30" in str(exc)
 
 
+@pytest.mark.realtime
 def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
-    """Both directions of UAV 0's autopilot link drop for 4 simulated seconds: the vehicle's
-    failsafe holds, the companion sees the link go and come back, resumes OFFBOARD and flies
-    the rest of the mission."""
-    import time
-
+    """Real time x10: both directions of UAV 0's autopilot link drop for 4 simulated seconds
+    from radio frame 5 on: the vehicle's failsafe holds, the companion sees the link go and
+    come back, resumes OFFBOARD and flies the rest of the mission."""
     data = short_demo().model_dump(mode="json")
-    data["time"]["duration_s"] = 25.0
+    data["time"]["duration_s"] = 16.0
     data["fleet"]["count"] = 1
     sc = scenario_from_dict(data)
     base = free_udp_block(1)
     cfg = FleetConfig(api_base_port=base, api_local_base=0, gcs_link=False, seed=3)
     fleet = Fleet(sc, cfg, radio=FleetRadioConfig(base_port=0, lockstep=False))
+    assert fleet.radio is not None
+    blackout_s, probe_s = 4.0, 3.5
+    seen: dict[str, float | Px4Mode] = {}
+
+    def on_tick(f: Fleet) -> None:  # the fleet's thread, after every physics step
+        assert f.radio is not None
+        if "fault_s" not in seen and f.radio.started and f.radio.frame >= 5:
+            f.set_link_fault(0, blackout_s=blackout_s)  # the SITL's fault injection, both ways
+            seen["fault_s"] = f.time_s
+        elif "mode" not in seen and "fault_s" in seen and f.time_s >= seen["fault_s"] + probe_s:
+            seen["mode"] = f.autopilots[0].mode
+
     stop = threading.Event()
     th = threading.Thread(
-        target=fleet.run_realtime, args=(ScaledClock(SPEEDUP), stop.is_set), daemon=True
+        target=fleet.run_realtime,
+        args=(ScaledClock(SPEEDUP), stop.is_set),
+        kwargs={"on_tick": on_tick},
+        daemon=True,
     )
     result: dict[str, object] = {}
+    host, port = fleet.radio.addresses[0]
+    clock = BridgeClock(SPEEDUP)
+    radio = TimedRadio(lambda: fleet.time_s, f"udpout://{host}:{port}", sysid=1, clock=clock)
 
     def companion() -> None:
-        clock = BridgeClock(SPEEDUP)
-        host, port = fleet.radio.addresses[0]
-        radio = RadioClient(f"udpout://{host}:{port}", sysid=1, clock=clock)
         try:
             with Vehicle.connect(f"udpin://127.0.0.1:{base}", timeout_s=20, clock=clock) as v:
                 runner = CompanionRunner(sc, 0, v, radio, load_policy("lqca", sc), clock,
@@ -159,23 +141,29 @@ def test_link_loss_mid_mission_is_survived(tmp_path: Path) -> None:
     w = threading.Thread(target=companion)
     w.start()
     try:
-        partial = tmp_path / "uav0.jsonl.partial"
-        t0 = time.monotonic()
-        while not (partial.exists() and len(partial.read_text().splitlines()) >= 5):
-            assert time.monotonic() - t0 < 60, "the mission never got going"
-            time.sleep(0.02)
-        fleet.set_link_fault(0, blackout_s=4.0)  # the SITL's fault injection, both ways
-        time.sleep(3.5 / SPEEDUP)
-        mode_during = fleet.autopilots[0].mode.name
         w.join(timeout=90)
         dropped = fleet.endpoints[0].links[0].stats
+        interval_us = fleet.endpoints[0].streams[id(fleet.endpoints[0].links[0])].interval_us(32)
     finally:
         stop.set()
         th.join(timeout=10)
         fleet.close()
     assert "error" not in result, result
     rep = result["report"]
-    assert mode_during == "AUTO_LOITER"  # the vehicle's own failsafe held it
+    assert interval_us == 20_000  # real time: the runner's position_hz, 50 Hz
+    assert seen["mode"] is Px4Mode.AUTO_LOITER  # the vehicle's own failsafe held it
     assert dropped.dropped_in > 20 and dropped.dropped_out > 50  # 4 s of setpoints, telemetry
     assert rep.link_losses == 1 and rep.ended == "completed"
     assert rep.frames + rep.missed == sc.frames
+    lines = [json.loads(x) for x in (tmp_path / "uav0.jsonl").read_text().splitlines()]
+    assert [d["frame"] for d in lines] == sorted({d["frame"] for d in lines})
+    assert len(lines) == rep.frames
+    assert [r.frame for r in fleet.radio.records] == list(range(sc.frames))
+    assert_real_time_frames_explained(fleet.radio, 0, radio)
+    for d in lines:  # what it logged is what the radio resolved
+        r = fleet.radio.records[d["frame"]]
+        if r.beaconed[0]:
+            assert d["sensor"] == int(r.action.sensor[0, 0]), d
+        if d["outcome"] != "no_reply":  # no reply: it waited less than the radio took
+            assert d["outcome"] == OUTCOME_NAMES[int(r.result.outcome[0, 0])], d
+            assert d["packets"] == int(r.result.packets[0, 0]), d

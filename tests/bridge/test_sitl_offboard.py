@@ -13,8 +13,7 @@ from autopilot_bridge.errors import LinkLost, OffboardError, SetpointError
 from autopilot_bridge.offboard import OffboardState, SetpointStream
 from autopilot_bridge.vehicle import Vehicle
 from mavproto.px4_modes import Px4Mode
-
-from .conftest import LockstepSim, RealtimeSim
+from tests.harness.bridge import LockstepSim, RealtimeSim
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -146,6 +145,7 @@ def test_stream_cadence_pure() -> None:
     assert len(times) == 20 and max(gaps) <= 0.1 + 0.01 + 1e-9  # period + one tick
 
 
+@pytest.mark.realtime
 def test_background_stream_keeps_offboard_while_caller_sleeps() -> None:
     """Real time x5: a thread keeps the >= 10 Hz stream up while the caller does not spin."""
     rt = RealtimeSim(speedup=5.0)

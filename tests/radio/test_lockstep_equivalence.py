@@ -4,19 +4,18 @@ heuristic, give exactly the per-frame costs and Observations of in-process play.
 from __future__ import annotations
 
 import time
-from dataclasses import fields
 
 import numpy as np
 import pytest
 
 from policies.runtime.loader import load_policy
-from sitl.clock import LockstepClock, ScaledClock
+from sitl.clock import LockstepClock
 from sitl.model.interface import Action
-from sitl.model.world import FrameResult
-from tests.radio.harness import (
+from tests.harness.radio import (
     FakeFleet,
     Recorded,
     Run,
+    assert_same,
     clients,
     knowledge_of,
     reference_run,
@@ -96,22 +95,6 @@ def _waypoint(ep, i: int) -> tuple[int, np.ndarray]:
     return int(w.wp_index[0, i]), w.waypoints[i, w.wp_index[0, i]]
 
 
-def assert_same(ref: Run, got: Run) -> None:
-    assert len(ref.results) == len(got.results)
-    for k, (a, b) in enumerate(zip(ref.results, got.results, strict=True)):
-        for f in fields(FrameResult):
-            np.testing.assert_array_equal(
-                getattr(a, f.name), getattr(b, f.name), err_msg=f"frame {k}: {f.name}"
-            )
-    for k, (oa, ob) in enumerate(zip(ref.observations, got.observations, strict=True)):
-        for i, (x, y) in enumerate(zip(oa, ob, strict=True)):
-            for f in fields(x):
-                u, v = np.asarray(getattr(x, f.name)), np.asarray(getattr(y, f.name))
-                assert u.shape == v.shape, f"frame {k} UAV {i} {f.name}: {u.shape} vs {v.shape}"
-                assert u.dtype == v.dtype, f"frame {k} UAV {i} {f.name}: {u.dtype} vs {v.dtype}"
-                np.testing.assert_array_equal(u, v, err_msg=f"frame {k} UAV {i} {f.name}")
-
-
 @pytest.mark.timeout(30)
 @pytest.mark.parametrize(
     ("name", "policy", "frames", "sensors"),
@@ -150,11 +133,12 @@ def test_radio_equals_in_process(name: str, policy: str, frames: int, sensors: i
 
 @pytest.mark.timeout(30)
 def test_realtime_equals_in_process() -> None:
-    """Real time x5 (0.2 s frames, 0.1 s beacon window): with every beacon inside its window
-    the frames resolve early and the outcome is still exactly the in-process one."""
+    """Real-time frames (lockstep=False) on a clock the test moves: with every beacon inside
+    its window (the clock stays at the frame's start until every result is in) the frames
+    resolve early, and the outcome is still exactly the in-process one."""
     sc = scenario("demo", 12)
     fleet = FakeFleet(sc)
-    clock = ScaledClock(5.0)
+    clock = LockstepClock()
     handed: list = []
 
     def provider() -> tuple[np.ndarray, np.ndarray]:
@@ -190,6 +174,8 @@ def test_realtime_equals_in_process() -> None:
                         kn[i].on_data(r.data)
                         c.ack(r.data)
                 run.observations.append(obs)
+                assert [r.frame for r in ep.records] == list(range(k + 1))  # resolved early
+                clock.advance(sc.time.dt_frame_s)
             run.results = [r.result for r in ep.records[: sc.frames]]
             assert ep.stats.missed_beacons == 0
         finally:

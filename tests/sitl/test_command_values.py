@@ -9,14 +9,14 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from conftest import M, Sim
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mav
 
 from sitl.mavlink.commands import REACH_M
+from tests.harness.sitl import M, Sim
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(300)]
 DENIED = M.MAV_RESULT_DENIED
 
 

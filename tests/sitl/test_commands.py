@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 
 import pytest
-from conftest import M, Sim
 
-pytestmark = pytest.mark.timeout(60)
+from tests.harness.sitl import M, Sim
+
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(60)]
 ACCEPTED, TEMP, DENIED, UNSUPPORTED = 0, 1, 2, 3
 
 

@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import free_port_block, free_udp_port
 
 from autopilot_bridge.knowledge import Knowledge
 from autopilot_bridge.radio import BeaconArgs, RadioClient, ScanReport, exchange
@@ -32,8 +31,10 @@ from sitl.fleet_radio import FleetRadioConfig
 from sitl.model.world import FrameResult
 from sitl.radio.frames import FrameRecord
 from sitl.records import read_records, record_to_dict, write_records
+from tests.harness.paths import ROOT
+from tests.harness.ports import free_udp_block, free_udp_port
+from tests.harness.radio import TimedRadio, assert_real_time_frames_explained
 
-ROOT = Path(__file__).resolve().parents[2]
 ALTITUDE_M = 12.0
 FRAMES = 12
 POLICY = "lqca"
@@ -55,7 +56,7 @@ def make_fleet(sc: Scenario, **radio: object) -> Fleet:
     radio.setdefault("strict", True)
     config = FleetConfig.from_scenario(
         sc,
-        api_base_port=free_port_block(sc.fleet.count),
+        api_base_port=free_udp_block(sc.fleet.count),
         api_local_base=0,
         gcs_port=free_udp_port(),
         gcs_local_base=0,
@@ -82,15 +83,25 @@ class Companions:
     seed: int
     frames: int
     timeout_s: float = 2.0
+    timed: bool = False
+    """Radio clients that note the fleet's time after each send (tests.harness.radio)."""
     failures: list[BaseException] = field(default_factory=list)
     exchanged: list[int] = field(default_factory=list)
     threads: list[threading.Thread] = field(default_factory=list)
     stop: threading.Event = field(default_factory=threading.Event)
+    clients: list[RadioClient] = field(default_factory=list)
 
     def start(self) -> None:
         assert self.fleet.radio is not None
-        for i, (h, p) in enumerate(self.fleet.radio.addresses):
-            c = RadioClient(f"udpout://{h}:{p}", sysid=1 + i, timeout_s=self.timeout_s)
+        fleet = self.fleet
+        for i, (h, p) in enumerate(fleet.radio.addresses):
+            url = f"udpout://{h}:{p}"
+            c = (
+                TimedRadio(lambda: fleet.time_s, url, sysid=1 + i, timeout_s=self.timeout_s)
+                if self.timed
+                else RadioClient(url, sysid=1 + i, timeout_s=self.timeout_s)
+            )
+            self.clients.append(c)
             th = threading.Thread(target=self._run, args=(i, c), daemon=True)
             self.threads.append(th)
             self.exchanged.append(0)
@@ -243,7 +254,7 @@ def test_lockstep_run_for_returns_early_while_a_frame_is_held(tmp_path: Path) ->
         assert fleet.run_for(2.0) == 0.0 and fleet.time_s == t  # frame 0 waits for beacons
         t0 = time.monotonic()
         assert not fleet.await_radio(0.2)  # bounded wait, still held
-        assert 0.15 < time.monotonic() - t0 < 2.0
+        assert time.monotonic() - t0 >= 0.2  # it did wait (the test's timeout bounds it)
         # every UAV beacons 'none': the frame resolves, time runs to the next frame start
         cs = [
             RadioClient(f"udpout://{h}:{p}", sysid=1 + i, timeout_s=2.0)
@@ -270,10 +281,13 @@ def test_lockstep_run_for_returns_early_while_a_frame_is_held(tmp_path: Path) ->
 
 
 @pytest.mark.timeout(30)
+@pytest.mark.realtime
 def test_realtime_fleet_hosts_radio() -> None:
+    """Real time x5: the frames resolve by themselves; what the companions beaconed in time
+    is counted, a frame is skipped only when it had gone (tests.harness.radio)."""
     sc = short_demo(frames=8, altitude_m=6.0)
     fleet = make_fleet(sc, lockstep=False, start="airborne", seed=3)
-    comps = Companions(fleet, 3, sc.frames, timeout_s=1.0)
+    comps = Companions(fleet, 3, sc.frames, timeout_s=1.0, timed=True)
     errors: list[BaseException] = []
     stop = threading.Event()
     assert fleet.radio is not None
@@ -281,7 +295,7 @@ def test_realtime_fleet_hosts_radio() -> None:
 
     def body() -> None:
         try:
-            fleet.run_realtime(ScaledClock(2.5, start_s=fleet.time_s), stop.is_set)
+            fleet.run_realtime(ScaledClock(5.0, start_s=fleet.time_s), stop.is_set)
         except BaseException as exc:
             errors.append(exc)
 
@@ -301,13 +315,13 @@ def test_realtime_fleet_hosts_radio() -> None:
         th.join(10.0)
         fleet.close()
     assert not errors
-    assert len(radio.records) == sc.frames
+    assert [r.frame for r in radio.records] == list(range(sc.frames))
     assert radio.start_time_s is not None and radio.start_time_s > 0
-    beaconed = sum(sum(r.beaconed) for r in radio.records)
-    # the beacon window is 0.2 s of wall time: a slow first decision may miss frame 0 (18-20
-    # of 24 beaconed here, also with two busy processes on 2 cores)
-    assert beaconed >= 0.5 * sc.frames * sc.fleet.count
-    assert sum(comps.exchanged) >= beaconed - sc.fleet.count
+    for i, c in enumerate(comps.clients):
+        assert isinstance(c, TimedRadio)
+        assert_real_time_frames_explained(radio, i, c)
+        assert comps.exchanged[i] == len(c.beacon_sent)  # one beacon per frame it flew
+        assert sum(r.beaconed[i] for r in radio.records) <= comps.exchanged[i]
 
 
 @pytest.mark.timeout(20)
@@ -381,9 +395,10 @@ def _read_line(p: subprocess.Popen, needle: str, timeout_s: float) -> str:
 
 
 @pytest.mark.timeout(40)
+@pytest.mark.realtime
 def test_serve_radio_answers_scans_and_sigterm_writes_records(tmp_path: Path) -> None:
-    radio_base = free_port_block(2)
-    sc = write_scenario(tmp_path, free_port_block(2), free_udp_port())
+    radio_base = free_udp_block(2)
+    sc = write_scenario(tmp_path, free_udp_block(2), free_udp_port())
     records = tmp_path / "records.jsonl"
     args = ["--no-tlog", "--speedup", "4", "--radio", "--radio-base-port", str(radio_base)]
     args += ["--radio-start", "now", "--records", str(records)]
@@ -409,7 +424,14 @@ def test_serve_radio_answers_scans_and_sigterm_writes_records(tmp_path: Path) ->
                 assert c.await_reply(scan.frame, b) is not None
             finally:
                 c.close()
-        time.sleep(0.8)  # a few frames resolve by their beacon window (1 s frames at 4x)
+        # the frames resolve by their beacon window (1 s frames at 4x): frame 2 begins once
+        # frames 0 and 1 have
+        c = RadioClient(f"udpout://127.0.0.1:{ports[0]}", sysid=1, timeout_s=30.0)
+        try:
+            later = c.scan(2)
+            assert later is not None and later.frame >= 2
+        finally:
+            c.close()
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=15)
     finally:
@@ -427,7 +449,7 @@ def test_serve_radio_answers_scans_and_sigterm_writes_records(tmp_path: Path) ->
 
 @pytest.mark.timeout(30)
 def test_serve_records_needs_radio(tmp_path: Path) -> None:
-    sc = write_scenario(tmp_path, free_port_block(2), free_udp_port())
+    sc = write_scenario(tmp_path, free_udp_block(2), free_udp_port())
     r = subprocess.run(
         [
             sys.executable,
@@ -462,9 +484,9 @@ def test_takeoff_helper_reaches_loiter() -> None:
 
 @pytest.mark.timeout(40)
 def test_serve_lockstep_radio_holds_time_until_every_uav_beacons(tmp_path: Path) -> None:
-    radio_base = free_port_block(2)
+    radio_base = free_udp_block(2)
     ctl_port = free_udp_port()
-    sc = write_scenario(tmp_path, free_port_block(2), free_udp_port())
+    sc = write_scenario(tmp_path, free_udp_block(2), free_udp_port())
     records = tmp_path / "records.jsonl"
     args = ["--no-tlog", "--lockstep", "--control-port", str(ctl_port), "--radio"]
     args += ["--radio-base-port", str(radio_base), "--radio-start", "now", "--radio-wait-s", "0.3"]

@@ -10,12 +10,13 @@ import struct
 from collections.abc import Iterator
 
 import pytest
-from conftest import M, Sim
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mav
 
-pytestmark = pytest.mark.timeout(120)
+from tests.harness.sitl import M, Sim
+
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(120)]
 HANDLED = [
     mav.MAVLink_command_long_message,
     mav.MAVLink_command_int_message,

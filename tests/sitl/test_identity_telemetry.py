@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 
 import pytest
-from conftest import M, Sim, make_scenario
 
-pytestmark = pytest.mark.timeout(60)
+from tests.harness.sitl import M, Sim, make_scenario
+
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(60)]
 
 
 def test_heartbeat_identity_px4(sim: Sim) -> None:

@@ -8,13 +8,13 @@ from __future__ import annotations
 import socket
 
 import pytest
-from conftest import M, Sim
 from pymavlink.dialects.v20 import common as mav
 
 from mavproto.framing import split_frames
 from sitl.mavlink.link import PEER_TIMEOUT_S
+from tests.harness.sitl import M, Sim
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.conformance, pytest.mark.timeout(60)]
 KEY = bytes(range(32))
 STEP_S = 0.01  # one physics step at the default 100 Hz
 
