@@ -9,9 +9,8 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot_bridge.clock import ManualClock
-from autopilot_bridge.commands import CommandClient
 from autopilot_bridge.connection import Connection, LinkState
-from autopilot_bridge.errors import CommandTimeout, ConnectionFailed, LinkLost, VehicleNotFound
+from autopilot_bridge.errors import ConnectionFailed, LinkLost, VehicleNotFound
 from tests.harness.bridge import LockstepSim
 from tests.harness.ports import free_udp_port
 
@@ -110,13 +109,17 @@ def test_signed_link_works_and_unsigned_commands_are_refused(make_sim) -> None:
     v = sim.connect(signing_key=KEY)
     assert v.conn.signing and v.arm().accepted
     assert v.conn.stats.rejected_signing == 0
-    # a companion without the key hears the vehicle but its commands are refused
+    # a companion without the key earns no telemetry (the vehicle remembers a peer only
+    # after an authenticated frame) and its commands are refused
     unsigned = sim.connection(f"udpout://127.0.0.1:{sim.api_link.local[1]}", source_system=2)
-    unsigned.wait_for_vehicle(2.0)
-    client = CommandClient(unsigned, timeout_s=0.2, retries=1)
-    with pytest.raises(CommandTimeout, match="no answer from the vehicle after 2 attempts"):
-        client.long(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    with pytest.raises(VehicleNotFound):
+        unsigned.wait_for_vehicle(2.0)
+    refused = sim.fleet.endpoints[0].status.rejected_signing
+    unsigned.send(mavlink.MAVLink_command_long_message(
+        1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0))  # fmt: skip
+    sim.clock.wait(0.2)
     assert sim.ap.armed
+    assert sim.fleet.endpoints[0].status.rejected_signing > refused
 
 
 def test_wrong_key_names_the_signature(make_sim) -> None:

@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from tests.harness.mission import quiet_demo, start_mission
+from tests.harness.mission import mission_command, quiet_demo
+from tests.harness.paths import ROOT
 
 pytestmark = [
     pytest.mark.timeout(180),
@@ -44,9 +46,13 @@ def alive(pid: int) -> bool:
 
 def test_no_child_outlives_a_killed_mission(tmp_path: Path) -> None:
     scen = quiet_demo(tmp_path, time={"duration_s": 60.0})
-    proc, _ = start_mission(scen, tmp_path / "out", uav=0, frames=2)
-    kids = children_of(proc.pid)
-    assert len(kids) == 4, kids  # the fleet and three companions
+    proc = subprocess.Popen(mission_command(scen, tmp_path / "out"), cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.monotonic() + 60.0
+    while len(kids := children_of(proc.pid)) < 4:  # the fleet and three companions
+        assert proc.poll() is None and time.monotonic() < deadline, "the mission never started"
+        time.sleep(0.05)
+    time.sleep(0.5)  # the companions are running their own code by now
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(10)
     deadline = time.monotonic() + 10.0

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl.fleet_radio import read_records
+from sitl.records import read_records
 from tests.harness.mission import pids_matching, run_mission, start_mission, statustexts
 
 pytestmark = [pytest.mark.realtime, pytest.mark.timeout(180)]

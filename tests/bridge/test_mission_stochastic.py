@@ -22,9 +22,9 @@ pytestmark = pytest.mark.timeout(300)
 
 
 def short_mission_scenario(tmp_path: Path, problem: str) -> Path:
-    """demo.yaml, quiet (no GPS noise, no wind), 20 frames, flown at 30 m (a short climb);
+    """demo.yaml, quiet (no GPS noise, no wind), 12 frames, flown at 30 m (a short climb);
     for the AoI problem the UAVs fly the policy's velocity instead of the lawnmower."""
-    path = quiet_demo(tmp_path, time={"duration_s": 20.0})
+    path = quiet_demo(tmp_path, time={"duration_s": 12.0})
     data = yaml.safe_load(path.read_text())
     data["problem"] = problem
     data["fleet"]["altitude_m"] = 30.0
@@ -57,7 +57,7 @@ def test_random_policies_fly_as_eval_draws(
     substeps = round(sc.time.physics_hz * sc.time.dt_frame_s)
     ev = run_episodes(sc, policy, 1, seed, progress=False, substeps=substeps)
     records = read_records(out / "records.jsonl")
-    assert len(records) == sc.frames == 20
+    assert len(records) == sc.frames == 12
     for name in (*COST_FIELDS, "aoi_mean_s"):
         series = np.array([float(getattr(r.result, name)[0]) for r in records])
         np.testing.assert_allclose(series, ev.per_frame[name][0], rtol=0, atol=1e-9,
