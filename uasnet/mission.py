@@ -117,14 +117,17 @@ def _tail(path: Path, n: int = 6) -> str:
         return ""
 
 
-def _stop(proc: subprocess.Popen[bytes], sig: int, wait_s: float) -> int:
+def _signal(proc: subprocess.Popen[bytes], sig: int) -> None:
     if proc.poll() is None:
         proc.send_signal(sig)
-        try:
-            proc.wait(timeout=wait_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
+
+
+def _reap(proc: subprocess.Popen[bytes], wait_s: float) -> int:
+    try:
+        proc.wait(timeout=wait_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=5)
     return int(proc.returncode)
 
 
@@ -248,9 +251,14 @@ def fly_mission(
     finally:
         ctl.close()
         signal.signal(signal.SIGTERM, previous)
-        for c in companions:  # Ctrl-C: a companion stops; its vehicle's failsafe takes over
-            c.exit_code = _stop(c.proc, signal.SIGINT, 5.0)
-        outcome.fleet_exit_code = _stop(fleet, signal.SIGTERM, 15.0)
+        # Ctrl-C: every process is told at once (the fleet's time and its radio frames stop
+        # now, not after the companions have wound down), then each is waited for
+        for c in companions:
+            _signal(c.proc, signal.SIGINT)
+        _signal(fleet, signal.SIGTERM)
+        for c in companions:
+            c.exit_code = _reap(c.proc, 5.0)
+        outcome.fleet_exit_code = _reap(fleet, 15.0)
         outcome.wall_s = time.monotonic() - started
     for c in companions:
         outcome.companions.append(

@@ -90,7 +90,10 @@ def test_a_companion_that_dies_leaves_its_vehicle_to_the_failsafe(tmp_path: Path
 
 def test_sigterm_stops_the_mission_and_keeps_partial_results(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    proc, _ = start_mission(short_scenario(tmp_path, 60), out, 1, 4, "--speedup", "10",
+    # 600 frames: a minute of real time at x10 left when SIGTERM comes after frame 4, and
+    # the fleet is told to stop at once (not after the companions), so the episode cannot
+    # finish on its own meanwhile
+    proc, _ = start_mission(short_scenario(tmp_path, 600), out, 1, 4, "--speedup", "10",
                             lockstep=False)  # fmt: skip
     proc.terminate()
     stdout, stderr = proc.communicate(timeout=60)
@@ -98,5 +101,5 @@ def test_sigterm_stops_the_mission_and_keeps_partial_results(tmp_path: Path) -> 
     assert "Traceback" not in stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["mission"]["interrupted"] is True
-    assert 3 <= m["mission"]["frames_recorded"] < 60
+    assert 3 <= m["mission"]["frames_recorded"] < 600
     assert (out / "tlogs" / "vehicle_1.tlog").stat().st_size > 0
