@@ -52,7 +52,6 @@ def test_no_child_outlives_a_killed_mission(tmp_path: Path) -> None:
     while len(kids := children_of(proc.pid)) < 4:  # the fleet and three companions
         assert proc.poll() is None and time.monotonic() < deadline, "the mission never started"
         time.sleep(0.05)
-    time.sleep(0.5)  # the companions are running their own code by now
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(10)
     deadline = time.monotonic() + 10.0
