@@ -26,6 +26,14 @@ ALLOWED: dict[str, set[str]] = {
     "sitl": {"scenarios", "mavproto", "sitl.model"},
     "policies.heuristics": {"scenarios", "sitl.model"},
     "policies.runtime": {"scenarios", "sitl.model", "policies.heuristics"},
+    "policies.envs": {"scenarios", "sitl.model", "policies.heuristics", "policies.runtime"},
+    "policies.learners": {
+        "scenarios",
+        "sitl.model",
+        "policies.heuristics",
+        "policies.runtime",
+        "policies.envs",
+    },
     "policies": {"scenarios", "sitl.model", "policies.heuristics", "policies.runtime"},
     "autopilot_bridge": {
         "scenarios",
@@ -42,6 +50,8 @@ ALLOWED: dict[str, set[str]] = {
         "policies",
         "policies.heuristics",
         "policies.runtime",
+        "policies.envs",
+        "policies.learners",
         "autopilot_bridge",
     },
 }
@@ -53,6 +63,8 @@ FORBIDDEN: dict[str, set[str]] = {
     "sitl": {"matplotlib", "torch", "ray"},
     "policies.heuristics": {"pymavlink", "matplotlib", "torch", "ray"},
     "policies.runtime": {"pymavlink", "matplotlib", "torch", "ray"},
+    "policies.envs": {"pymavlink", "matplotlib", "torch", "ray", "onnxruntime"},
+    "policies.learners": {"pymavlink", "ray"},
     "autopilot_bridge": {"matplotlib", "torch", "ray"},
 }
 

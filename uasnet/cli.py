@@ -16,7 +16,17 @@ import sys
 from collections.abc import Sequence
 
 from scenarios.errors import UserError
-from uasnet.commands import companion, evaluate, mission, radio, scenario, sitl, sweep
+from uasnet.commands import (
+    companion,
+    evaluate,
+    export,
+    mission,
+    radio,
+    scenario,
+    sitl,
+    sweep,
+    train,
+)
 
 PROG = "uasnet"
 
@@ -41,6 +51,14 @@ def build_parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", help="cost vs cruise speed and modulation (does each matter?)")
     sweep.add_arguments(sw)
     sw.set_defaults(func=sweep.run)
+
+    tr = sub.add_parser("train", help="train a learner (MADRL-SA, DRL-SA) into a run folder")
+    train.add_arguments(tr)
+    tr.set_defaults(func=train.run)
+
+    ex = sub.add_parser("export", help="a training run's policy as an ONNX file")
+    export.add_arguments(ex)
+    ex.set_defaults(func=export.run)
 
     mi = sub.add_parser("mission", help="SITL missions")
     mi_sub = mi.add_subparsers(dest="mission_command", required=True, metavar="ACTION")

@@ -8,8 +8,11 @@ The file format "uasnet-policy/1", which the learners' exporters write:
   policies also `max_modulation` (M) and `speed_levels_m_s` (a JSON list, L levels);
   optional and only reported: `algorithm`, `scenario`, `n_uavs`, `trained_frames`.
 - input `obs`: float32 [N, F], one row per UAV (policies.runtime.features.encode);
-  optional recurrent state: input `state_in` float32 [N, H] and output `state_out` of the
-  same shape (zeros at every reset; MF-HPPO's LSTM state, both halves concatenated).
+  optional input `uav_index` int64 [N], the row's UAV (Observation.uav_index), for policies
+  with a network per UAV or a UAV id input (such a file must name `n_uavs`, and flies only a
+  fleet of that size); optional recurrent state: input `state_in` float32 [N, H] and output
+  `state_out` of the same shape (zeros at every reset; MF-HPPO's LSTM state, both halves
+  concatenated).
 - outputs, greedy (argmax) at run time:
   packet loss: `sensor_logits` [N, J + 1] (column J: schedule nobody),
   `modulation_logits` [N, M] (column m: phi = m + 1), `speed_logits` [N, L];
@@ -152,7 +155,14 @@ class OnnxPolicy:
                 f"policy file {self.path}: no input named 'obs' (inputs: {', '.join(inputs)})"
             )
         self.recurrent = "state_in" in inputs
-        extra = set(inputs) - {"obs", "state_in"}
+        self.per_uav = "uav_index" in inputs
+        if self.per_uav:
+            n = self._int_field("n_uavs")
+            if n != self.scenario.fleet.count:
+                raise self._mismatch(
+                    "the number of UAVs (its networks are per UAV)", n, self.scenario.fleet.count
+                )
+        extra = set(inputs) - {"obs", "state_in", "uav_index"}
         if extra:
             raise PolicyError(f"policy file {self.path}: unexpected inputs {sorted(extra)}")
         if self.recurrent and "state_out" not in outputs:
@@ -193,6 +203,8 @@ class OnnxPolicy:
         shape = obs.batch_shape
         x = encode(obs, self.scenario).reshape(-1, feature_size(obs.n_sensors))
         feeds: dict[str, Any] = {"obs": x}
+        if self.per_uav:
+            feeds["uav_index"] = np.asarray(obs.uav_index, dtype=np.int64).reshape(-1)
         if self.recurrent:
             if self._state is None or self._state.shape[0] != x.shape[0]:
                 self._state = np.zeros((x.shape[0], self.state_width), dtype=np.float32)

@@ -56,6 +56,8 @@ class FrameResult:
     """Transmissions that failed on the faded channel (sum of the thesis' binary f_ij)."""
     overflow: IntArray
     """Packets dropped by full queues (g_j)."""
+    overflow_by_sensor: IntArray
+    """(B, J) those drops per sensor."""
     generated: IntArray
     delivered: IntArray
     transmissions: IntArray
@@ -297,13 +299,14 @@ class World:
             raise RuntimeError("episode is over: call reset()")
         sensor, phi = self._check_action(action)
         tx = self._transmit(sensor, phi)
-        overflow, generated = self._sensors_evolve()
+        overflow_by_sensor, generated = self._sensors_evolve()
         aoi = self.time_s + self.scenario.channel.slot_s - self.t_gen
         self.last_sensor = sensor.copy()
         if self.problem is Problem.AOI:
             self.last_velocity_cmd = np.array(action.velocity_ne_m_s, dtype=np.float64)
         return FrameResult(
-            overflow=overflow,
+            overflow=overflow_by_sensor.sum(axis=1),
+            overflow_by_sensor=overflow_by_sensor,
             generated=generated,
             queued=self.queue.sum(axis=1),
             aoi_mean_s=aoi.mean(axis=1),
@@ -428,7 +431,7 @@ class World:
         self.queue += (arrive & ~full).astype(np.int64)
         harvest = (u[:, J:] < s.lambda_energy).astype(np.int64)
         self.battery = np.minimum(s.battery_levels, self.battery + harvest)
-        return dropped.sum(axis=1), arrive.sum(axis=1)
+        return dropped.astype(np.int64), arrive.sum(axis=1)
 
     def _move(self, action: Action) -> FloatArray:
         """Integrate the fleet over one frame; returns propulsion energy (J) per world."""

@@ -1,0 +1,108 @@
+"""Training throughput (issue 10), all in one run on the same machine, agent-steps/s
+(one UAV's decision in one frame = one agent-step):
+
+- env_alone: the VectorEnv (num_envs worlds) under uniformly random actions;
+- acting: the same with the learner choosing (epsilon-greedy through its Q networks);
+- training: full training rounds (acting, storing, updating);
+- projected_thesis_budget_min: the wall time of the thesis' budget, 1,000 episodes of
+  madrl_sa_paper, at the training rate, per training seed.
+
+Target: the thesis budget in at most 30 minutes on the 2-core CPU, with training at least
+1/4 of the env-alone rate.
+
+    python benchmarks/train_throughput.py [--scenario madrl_sa_paper] [--algo madrl_sa]
+        [--episodes 16] [--out out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sitl_common import emit, environment  # noqa: E402
+
+from policies.envs.vector import UasnetVectorEnv  # noqa: E402
+from policies.learners import runs  # noqa: E402
+from scenarios import load_scenario  # noqa: E402
+
+THESIS_EPISODES = 1_000
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--scenario", default="madrl_sa_paper")
+    ap.add_argument("--algo", default="madrl_sa")
+    ap.add_argument("--episodes", type=int, default=16, help="training episodes to time")
+    ap.add_argument("--out")
+    args = ap.parse_args()
+
+    sc = load_scenario(args.scenario)
+    algo = runs.algorithm(args.algo, sc)
+    cfg = runs.make_config(algo, {}, args.algo)
+    b, agents, frames = cfg.num_envs, sc.fleet.count, sc.frames
+
+    env = UasnetVectorEnv(sc, num_envs=b, seed=0)
+    env.action_space.seed(0)
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        env.step(env.action_space.sample())
+    env_rate = frames * b * agents / (time.perf_counter() - t0)
+
+    spec = runs.RunSpec(algo.name, cfg, 0, max(args.episodes, b), "cpu", sc)
+    learner = runs.make_learner(spec)
+    obs, info = env.reset(seed=1)
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        obs, _, _, _, info = env.step(learner.act(obs, info["sensor_mask"], 0.05))
+    act_rate = frames * b * agents / (time.perf_counter() - t0)
+
+    # full training: the first round fills the memory past learning_starts, then timed rounds
+    learner = runs.make_learner(replace(spec))
+    env = UasnetVectorEnv(sc, num_envs=b, seed=0)
+    learner.play_round(env, spec.episodes)
+    rounds = max(1, args.episodes // b)
+    steps0 = learner.env_steps
+    updates0 = learner.updates
+    t0 = time.perf_counter()
+    for _ in range(rounds):
+        learner.play_round(env, spec.episodes)
+    seconds = time.perf_counter() - t0
+    train_rate = (learner.env_steps - steps0) * b * agents / seconds
+    thesis_steps = THESIS_EPISODES * frames * agents
+    emit(
+        {
+            "benchmark": "train_throughput",
+            "scenario": sc.name,
+            "algo": algo.name,
+            "num_envs": b,
+            "agents": agents,
+            "torch_threads": torch.get_num_threads(),
+            "agent_steps_per_s": {
+                "env_alone": round(env_rate),
+                "acting": round(act_rate),
+                "training": round(train_rate),
+            },
+            "training_over_env_alone": round(train_rate / env_rate, 3),
+            "updates_per_s": round((learner.updates - updates0) / seconds, 1),
+            "timed_episodes": rounds * b,
+            "projected_thesis_budget_min": round(thesis_steps / train_rate / 60, 1),
+            "targets": {"thesis_budget_min": 30, "training_over_env_alone": 0.25},
+            "environment": environment(),
+        },
+        args.out,
+    )
+    np.random.default_rng(0)
+
+
+if __name__ == "__main__":
+    main()

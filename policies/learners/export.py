@@ -1,0 +1,108 @@
+"""Writing a trained policy as a uasnet-policy/1 ONNX file (policies.runtime.onnx_policy),
+and the same graph as an in-process torch Policy (what the export is checked against)."""
+
+from __future__ import annotations
+
+import io
+import json
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import onnx
+import torch
+
+from policies.runtime.features import FEATURES_VERSION, encode, feature_size
+from policies.runtime.onnx_policy import FORMAT, OUTPUTS
+from scenarios.files import atomic_path
+from scenarios.schema import Problem, Scenario
+from sitl.model.interface import NO_SENSOR, Action, Observation
+
+ONNX_OPSET = 17
+
+
+def policy_metadata(
+    scenario: Scenario, algorithm: str, trained_frames: int, extra: dict[str, str] | None = None
+) -> dict[str, str]:
+    meta = {
+        "uasnet_format": FORMAT,
+        "algorithm": algorithm,
+        "scenario": scenario.name,
+        "problem": scenario.problem.value,
+        "n_sensors": str(scenario.sensors.count),
+        "n_uavs": str(scenario.fleet.count),
+        "features": FEATURES_VERSION,
+        "feature_size": str(feature_size(scenario.sensors.count)),
+        "trained_frames": str(trained_frames),
+    }
+    if scenario.problem is Problem.PACKET_LOSS:
+        meta["max_modulation"] = str(scenario.channel.max_modulation)
+        meta["speed_levels_m_s"] = json.dumps([float(v) for v in scenario.fleet.speed_levels_m_s])
+    meta.update(extra or {})
+    return meta
+
+
+def write_onnx(
+    module: torch.nn.Module, scenario: Scenario, metadata: dict[str, str], out: str | Path
+) -> Path:
+    """Export `module` (obs [N, F] float32, uav_index [N] int64) -> the problem's outputs, with
+    `metadata`, atomically to `out`."""
+    f = feature_size(scenario.sensors.count)
+    names = list(OUTPUTS[scenario.problem])
+    example = (torch.zeros(2, f), torch.zeros(2, dtype=torch.int64))
+    buf = io.BytesIO()
+    module = module.eval()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
+        torch.onnx.export(
+            module,
+            example,
+            buf,  # type: ignore[arg-type]  # a file object works (documented), the hint says path
+            dynamo=False,
+            input_names=["obs", "uav_index"],
+            output_names=names,
+            dynamic_axes={n: {0: "n"} for n in ["obs", "uav_index", *names]},
+            opset_version=ONNX_OPSET,
+        )
+    model = onnx.load_from_string(buf.getvalue())
+    del model.metadata_props[:]
+    for key, value in metadata.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+    onnx.checker.check_model(model)
+    out = Path(out)
+    with atomic_path(out) as tmp:
+        onnx.save(model, str(tmp))
+    return out
+
+
+class TorchGreedyPolicy:
+    """A greedy policy graph (obs, uav_index) -> logits, run in-process with torch: the same
+    decisions as its exported file under OnnxPolicy."""
+
+    def __init__(self, module: torch.nn.Module, scenario: Scenario, name: str) -> None:
+        self.module = module.eval()
+        self.scenario = scenario
+        self.problem = scenario.problem
+        self.name = name
+        self.levels = np.asarray(scenario.fleet.speed_levels_m_s, dtype=np.float64)
+
+    def reset(self, seed: int | Sequence[int]) -> None:
+        return None
+
+    def act(self, obs: Observation) -> Action:
+        shape = obs.batch_shape
+        x = encode(obs, self.scenario).reshape(-1, feature_size(obs.n_sensors))
+        idx = np.asarray(obs.uav_index, dtype=np.int64).reshape(-1)
+        with torch.no_grad():
+            out = [o.numpy() for o in self.module(torch.from_numpy(x), torch.from_numpy(idx))]
+        j = obs.n_sensors
+        pick = np.argmax(out[0], axis=-1)
+        sensor = np.where(pick >= j, NO_SENSOR, pick).reshape(shape)
+        if self.problem is Problem.PACKET_LOSS:
+            phi = (np.argmax(out[1], axis=-1) + 1).reshape(shape)
+            speed = self.levels[np.argmax(out[2], axis=-1)].reshape(shape)
+            return Action.packet_loss(sensor, phi, speed)
+        vel = out[1].astype(np.float64).reshape(*shape, 2)
+        return Action.aoi(sensor, vel, self.scenario.aoi_modulation)
