@@ -449,7 +449,18 @@ class Autopilot:
                     self._item_done()
                 continue
             if cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                self._item_done()
+                # PX4 (navigator, PR 24946): an action done at once (MISSION_ITEM_REACHED for
+                # it); as the last item it ends the mission: MISSION_CURRENT stays on it and
+                # says COMPLETE while the vehicle returns in AUTO.RTL. MAVSDK's
+                # set_return_to_launch_after_mission plans end so, and is_mission_finished()
+                # reads that COMPLETE.
+                self.events.append(Event("reached", seq=run.current))
+                run.item_started_s = None
+                if run.current + 1 < len(run.items):
+                    run.current += 1
+                    self.events.append(Event("current"))
+                else:
+                    run.state = M.MISSION_STATE_COMPLETE
                 self._enter(Px4Mode.AUTO_RTL)
                 return self._rtl_control()
             if cmd not in (

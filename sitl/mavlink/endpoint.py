@@ -21,6 +21,9 @@ from sitl.mavlink.telemetry import API_RATES, GCS_RATES, StreamScheduler, Teleme
 M = mav
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
 TEXT_MIN_INTERVAL_S = 1.0
+REACHED_REPEATS = 10
+"""The last MISSION_ITEM_REACHED goes out again with this many streamed MISSION_CURRENTs
+(PX4: "send the reached message another 10 times")."""
 FTP_NAK = 129
 FTP_ERR_FAIL = 1
 FTP_ERR_UNKNOWN_COMMAND = 7
@@ -58,6 +61,8 @@ class VehicleEndpoint(Services):
         }
         self._link_streams = [(link, self.streams[id(link)]) for link in links]
         self.mission = MissionProtocol(self._on_plan)
+        self._last_reached = -1
+        self._reached_repeats: dict[int, int] = {}
         self.commands = CommandHandler(ap, self)
         self._link: Link | None = None
         self._deferred: list[tuple[Link, mav.MAVLink_message]] = []
@@ -178,6 +183,17 @@ class VehicleEndpoint(Services):
                         self.status.handler_errors += 1
                         if self.strict:
                             raise
+                    if msgid == M.MAVLINK_MSG_ID_MISSION_CURRENT:
+                        self._repeat_reached(link)
+
+    def _repeat_reached(self, link: Link) -> None:
+        """With the streamed MISSION_CURRENT, the last MISSION_ITEM_REACHED again, up to
+        REACHED_REPEATS times per link (PX4's MavlinkMissionManager::send): a client that
+        lost it (MAVSDK needs one to call a mission finished) hears it within a second."""
+        left = self._reached_repeats.get(id(link), 0)
+        if left > 0 and self._last_reached >= 0 and self.ap.mission.items:
+            self._reached_repeats[id(link)] = left - 1
+            link.send(mav.MAVLink_mission_item_reached_message(self._last_reached))
 
     def _drain_events(self) -> None:
         ap = self.ap
@@ -190,6 +206,8 @@ class VehicleEndpoint(Services):
             elif ev.kind == "reached":
                 self.broadcast(mav.MAVLink_mission_item_reached_message(ev.seq))
                 self.broadcast(self.telemetry.mission_current())
+                self._last_reached = ev.seq
+                self._reached_repeats = {id(link): REACHED_REPEATS for link in self.links}
             elif ev.kind == "current":
                 self.broadcast(self.telemetry.mission_current())
             elif ev.kind == "home":
@@ -354,6 +372,7 @@ class VehicleEndpoint(Services):
         if mission_type == M.MAV_MISSION_TYPE_MISSION:
             self.ap.set_plan(items)
             self.mission.current_seq = 0
+            self._last_reached, self._reached_repeats = -1, {}
 
     def _on_mission_set_current(self, msg: mav.MAVLink_message) -> None:
         if self.ap.set_current(int(msg.seq)):

@@ -155,3 +155,81 @@ async def fly(rt: RealtimeFleet) -> None:
 def test_mavsdk_takeoff_offboard_mission_rtl(realtime) -> None:
     rt = realtime(make_scenario(), SPEEDUP)
     asyncio.run(asyncio.wait_for(fly(rt), 140))
+
+
+MISSION_SPEEDUP = 10.0
+"""No offboard stream here: only MAVSDK's wall-clock timeouts (0.5 s commands, 3 s heartbeat)
+bound the speed-up."""
+
+
+async def fly_mission_example(rt: RealtimeFleet) -> None:
+    """MAVSDK's mission example: 3 waypoints with a speed, RTL after the mission, arm,
+    start; progress must reach 3/3 and is_mission_finished() turn true (as with PX4: the
+    appended RTL item is reached and the mission is COMPLETE while the vehicle returns), and
+    the vehicle lands at home."""
+    ap = rt.fleet.autopilots[0]
+    s = 1.0 / MISSION_SPEEDUP
+    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(cfg) as m:
+        await m.add_any_connection(f"udpin://127.0.0.1:{rt.api_port}")
+        system = await m.first_autopilot(timeout_s=10)
+        assert system is not None
+        tel, act, mis = TelemetryAsync(system), ActionAsync(system), MissionAsync(system)
+
+        async def healthy() -> bool:
+            h = await tel.health()
+            return bool(h.is_global_position_ok and h.is_home_position_ok and h.is_armable)
+
+        await until(healthy, 10, "health")
+        await act.set_return_to_launch_altitude(15.0)
+        home = await tel.home()
+        o = ap.origin_ned_m
+        area_home = rt.fleet.scenario.area.home
+        items = []
+        for dn, de in [(20, 0), (20, 20), (0, 20)]:
+            lat, lon, _ = ned_to_geodetic(o[0] + dn, o[1] + de, 0.0, area_home)
+            items.append(mission_item(lat, lon, 10.0, 8.0))
+        await mis.set_return_to_launch_after_mission(True)
+        await mis.upload_mission(MissionPlan(items))
+        seen: list[tuple[int, int]] = []
+
+        async def watch_progress() -> None:
+            async for p in mis.subscribe_mission_progress():
+                seen.append((p.current, p.total))
+
+        watcher = asyncio.ensure_future(watch_progress())
+        try:
+            await act.arm()
+            await mis.start_mission()
+
+            async def finished() -> bool:
+                return bool(await mis.is_mission_finished())
+
+            await until(finished, 150 * s + 20, "is_mission_finished")
+            prog = await mis.mission_progress()
+            assert (prog.current, prog.total) == (3, 3)
+            assert ap.mode.name == "AUTO_RTL" or not ap.armed  # finished as the return began
+
+            async def disarmed() -> bool:
+                return not await tel.armed()
+
+            await until(disarmed, 150 * s + 20, "landed and disarmed")
+            assert await mis.is_mission_finished()
+            assert (await mis.mission_progress()).current == 3
+        finally:
+            watcher.cancel()
+        assert seen and seen[-1] == (3, 3), seen
+        p = await tel.position()
+        dn = math.radians(p.latitude_deg - home.latitude_deg) * 6_378_137.0
+        de = (
+            math.radians(p.longitude_deg - home.longitude_deg)
+            * 6_378_137.0
+            * math.cos(math.radians(home.latitude_deg))
+        )
+        assert math.hypot(dn, de) < 2.0
+        assert not await tel.in_air()
+
+
+def test_mavsdk_mission_example_progress_reaches_total_and_finishes(realtime) -> None:
+    rt = realtime(make_scenario(), MISSION_SPEEDUP)
+    asyncio.run(asyncio.wait_for(fly_mission_example(rt), 120))

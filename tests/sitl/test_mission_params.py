@@ -119,12 +119,21 @@ def test_fly_mission_with_speed_loiter_jump_and_rtl(sim: Sim) -> None:
     sim.wait("MISSION_ITEM_REACHED", lambda m: m.seq == 0, timeout_s=20)
     sim.until(lambda: sim.ap.mission.speed_m_s == 8.0, 5)
     sim.until(lambda: math.hypot(*sim.ap.velocity_ned_m_s[:2]) > 7.5, 20)
-    reached = []
     sim.until(lambda: sim.ap.mode.name == "AUTO_RTL", 120)
-    reached = [m.seq for m in sim.msgs if m.get_type() == "MISSION_ITEM_REACHED"]
+    # the last MISSION_ITEM_REACHED is repeated with the streamed MISSION_CURRENT (PX4): one
+    # reach per run of equal seqs
+    msgs = [m.seq for m in sim.msgs if m.get_type() == "MISSION_ITEM_REACHED"]
+    reached = [s for k, s in enumerate(msgs) if k == 0 or msgs[k - 1] != s]
     assert reached.count(3) == 2  # DO_JUMP repeated the loop once
-    assert 5 in reached
+    assert reached[-1] == 5  # the RTL item, done at once (PX4)
+    # the RTL as the last item ends the mission: MISSION_CURRENT stays on it, COMPLETE, while
+    # the vehicle returns
+    sim.clear()
+    mc = sim.wait("MISSION_CURRENT", timeout_s=2)
+    assert (mc.seq, mc.total, mc.mission_state) == (5, 6, M.MISSION_STATE_COMPLETE)
+    assert sim.wait("MISSION_ITEM_REACHED", timeout_s=2).seq == 5  # repeated
     sim.until(lambda: not sim.ap.armed, 120)
+    assert sim.ap.mission.state == M.MISSION_STATE_COMPLETE
     assert math.hypot(sim.ap.position_ned_m[0] - n0, sim.ap.position_ned_m[1] - e0) < 1.0
 
 
