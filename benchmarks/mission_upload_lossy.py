@@ -3,6 +3,12 @@
 mission upload of N waypoints, T tries per (P, N). Target: 50 items at 30 % loss complete
 in at least 9 of 10 tries.
 
+Each row also gives `bound`: the most any vehicle that asks for the items in order can get
+from MAVSDK's upload client (each MAVLink item is sent at most 5 times; a MissionItem with a
+speed is 2 MAVLink items), (1 - P^5)^(2N + 1), and `p_at_least_9_of_10` at that bound
+(benchmarks/mission_upload_model.py). For 50 items at 30 % loss the bound is 0.78: 9 of 10 is
+met only about a third of the time even by a perfect vehicle.
+
     python benchmarks/mission_upload_lossy.py [--tries 10] [--losses 0.1,0.3]
         [--items 4,20,50] [--out out.json]
 """
@@ -21,6 +27,7 @@ import yaml
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.mission import MissionAsync
 from mavsdk.plugins.mission import MissionItem, MissionPlan
+from mission_upload_model import at_least, bound
 from sitl_common import emit, environment, free_base
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,7 +61,8 @@ async def try_upload(port: int, n: int) -> tuple[bool, float, str]:
         try:
             await MissionAsync(system).upload_mission(plan(n))
         except Exception as exc:  # MissionError: TIMEOUT and the like
-            return False, time.monotonic() - t0, f"{type(exc).__name__}: {exc}"
+            why = str(exc).split(";")[0]  # "TIMEOUT", without the plan's repr
+            return False, time.monotonic() - t0, f"{type(exc).__name__}: {why}"
         return True, time.monotonic() - t0, ""
 
 
@@ -92,9 +100,15 @@ def main() -> None:
                 secs.append(round(s, 2))
                 if err:
                     errors.append(err)
+            best = bound(2 * n, loss)
             rows.append({"loss": loss, "items": n, "tries": args.tries, "completed": ok,
-                         "seconds": secs, "errors": sorted(set(errors))})  # fmt: skip
-            print(f"loss {loss:.0%}, {n} items: {ok}/{args.tries}", file=sys.stderr)
+                         "seconds": secs, "errors": sorted(set(errors)),
+                         "bound": round(best, 4),
+                         "p_at_least_9_of_10": round(at_least(9, 10, best), 3)})  # fmt: skip
+            print(
+                f"loss {loss:.0%}, {n} items: {ok}/{args.tries} (bound {best:.3f})",
+                file=sys.stderr,
+            )
     target = next((r for r in rows if r["loss"] == 0.3 and r["items"] == 50), None)
     emit(
         {

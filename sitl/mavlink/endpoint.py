@@ -375,6 +375,7 @@ class VehicleEndpoint(Services):
             self._last_reached, self._reached_repeats = -1, {}
 
     def _on_mission_set_current(self, msg: mav.MAVLink_message) -> None:
+        self.mission.stop_ack_repeats(msg)
         if self.ap.set_current(int(msg.seq)):
             self.mission.current_seq = int(msg.seq)
         self._send(self.telemetry.mission_current())

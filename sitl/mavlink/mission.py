@@ -59,16 +59,54 @@ GLOBAL_ITEM_FRAMES = frozenset(
 MISSION_TYPES = (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY)
 RETRY_S = 0.25
 """Re-request the item still missing this long after the last request (PX4's
-MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT, simulated seconds)."""
+MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT, simulated seconds) until the partner's round trip is
+known; then sooner (`RttEstimator`), never later."""
+RETRY_MIN_S = 0.02
+"""The soonest a missing item is asked for again (simulated seconds: two physics steps at
+100 Hz)."""
 PROTOCOL_TIMEOUT_S = 5.0
 """Give the upload up when the partner has sent nothing for this long (PX4's
 MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT)."""
-FINAL_ACK_REPEATS = 2
+FINAL_ACK_REPEATS = 5
 FINAL_ACK_GAP_S = 0.1
-"""The final MISSION_ACK of an upload goes out once more every FINAL_ACK_GAP_S, twice: MAVSDK
-waits for it without sending its last item again, so on a lossy link one lost ACK would
-fail the whole upload. (PX4 sends it once, and again if the last item is repeated, which
-is kept too.) A duplicate ACK after the first is ignored by clients."""
+"""The final MISSION_ACK of an upload goes out once more every FINAL_ACK_GAP_S, 5 times (half
+a second): MAVSDK waits for it at least one 0.5 s timeout without sending anything again, so
+on a lossy link one lost ACK would fail the whole upload. (PX4 sends it once, and again if the
+last item is repeated, which is kept too.) The repeats stop as soon as the partner starts
+anything else with the mission protocol (MAVSDK takes a stray ACCEPTED during its next upload
+for a protocol error). A duplicate ACK after the first is ignored by clients."""
+
+
+class RttEstimator:
+    """The partner's round trip (a request out, its item in), smoothed as TCP does (RFC 6298:
+    SRTT, RTTVAR, Karn's rule: no sample from an item that was asked for twice), in simulated
+    seconds, so it follows the speed-up.
+
+    Why re-ask sooner than PX4's fixed 0.25 s: MAVSDK's upload client counts every 0.5 s
+    without a request against the item it sent last (5 and the upload fails) and sends one
+    item at most 5 times; with 30 % loss each way two requests 0.25 s apart are both lost
+    9 % of the time, which burns its retries without a send. A request soon after the
+    answer is overdue (but not before it could be back: a duplicate burns one too) leaves
+    only the 5 sends, so only an item lost 5 times fails the upload (benchmarks/
+    mission_upload_model.py)."""
+
+    def __init__(self) -> None:
+        self.srtt: float | None = None
+        self.rttvar = 0.0
+
+    def sample(self, rtt_s: float) -> None:
+        rtt_s = max(rtt_s, 0.0)
+        if self.srtt is None:
+            self.srtt, self.rttvar = rtt_s, rtt_s / 2.0
+        else:
+            self.rttvar = 0.75 * self.rttvar + 0.25 * abs(self.srtt - rtt_s)
+            self.srtt = 0.875 * self.srtt + 0.125 * rtt_s
+
+    def retry_s(self) -> float:
+        """How long after a request the item counts as lost."""
+        if self.srtt is None:
+            return RETRY_S
+        return min(RETRY_S, self.srtt + max(RETRY_MIN_S, 4.0 * self.rttvar))
 
 
 @dataclass(frozen=True)
@@ -220,6 +258,10 @@ class _Upload:
     last_received_s: float
     send: Send
     """Where the requests go: the link the upload came in on."""
+    first_sent_s: float = 0.0
+    """When the missing item was first asked for."""
+    asked_again: bool = False
+    """The missing item was asked for more than once (its round trip is no sample)."""
 
 
 @dataclass
@@ -249,9 +291,12 @@ class MissionProtocol:
         self._finished: _Finished | None = None
         self._on_plan = on_plan
         self.current_seq = 0
+        self.rtt: dict[tuple[int, int], RttEstimator] = {}
+        """Each partner's round trip (by system and component id), kept from one upload to
+        the next."""
 
     # ------------------------------------------------------------------ upload
-    def _request(self, up: _Upload, now: float) -> None:
+    def _request(self, up: _Upload, now: float, again: bool = False) -> None:
         seq = len(up.items)
         ts, tc = up.peer
         if up.use_int:
@@ -259,6 +304,10 @@ class MissionProtocol:
         else:
             up.send(mav.MAVLink_mission_request_message(ts, tc, seq, up.mission_type))
         up.last_sent_s = now
+        if again:
+            up.asked_again = True
+        else:
+            up.first_sent_s, up.asked_again = now, False
 
     def _ack(self, send: Send, peer: tuple[int, int], result: int, mission_type: int) -> None:
         send(mav.MAVLink_mission_ack_message(peer[0], peer[1], result, mission_type))
@@ -280,7 +329,7 @@ class MissionProtocol:
         up = self._upload
         if up is not None and up.peer == peer and up.mission_type == mtype and not up.items:
             up.last_received_s = now  # our first request was lost: ask again
-            self._request(up, now)
+            self._request(up, now, again=True)
             return
         self._upload = _Upload(mtype, int(msg.count), peer, True, [], now, now, send)
         self._finished = None
@@ -302,6 +351,8 @@ class MissionProtocol:
         up.last_received_s = now
         if msg.seq != len(up.items):
             return  # not the item asked for (PX4 ignores it; the retry asks again)
+        if not up.asked_again:
+            self.rtt.setdefault(peer, RttEstimator()).sample(now - up.first_sent_s)
         up.items.append(MissionItem.from_msg(msg))
         if len(up.items) < up.count:
             self._request(up, now)
@@ -321,7 +372,16 @@ class MissionProtocol:
         self.plans[mtype] = items
         self._on_plan(mtype, items)
 
+    def stop_ack_repeats(self, msg: mav.MAVLink_message) -> None:
+        """The partner of the last upload has moved on (any other mission message from it):
+        no more repeats of that upload's final ACK, which it would take for an answer to what
+        it does next."""
+        done = self._finished
+        if done is not None and done.peer == (msg.get_srcSystem(), msg.get_srcComponent()):
+            done.repeats_left = 0
+
     def on_clear(self, msg: mav.MAVLink_message, send: Send) -> None:
+        self.stop_ack_repeats(msg)
         mtype = int(getattr(msg, "mission_type", 0))
         peer = (msg.get_srcSystem(), msg.get_srcComponent())
         if mtype == M.MAV_MISSION_TYPE_ALL:
@@ -336,7 +396,8 @@ class MissionProtocol:
         self._ack(send, peer, M.MAV_MISSION_ACCEPTED, mtype)
 
     def on_ack(self, msg: mav.MAVLink_message) -> None:
-        """A GCS cancelling its own upload."""
+        """A GCS cancelling its own upload (or ending a download)."""
+        self.stop_ack_repeats(msg)
         if self._upload is not None and msg.type != M.MAV_MISSION_ACCEPTED:
             self._upload = None
 
@@ -354,8 +415,12 @@ class MissionProtocol:
         if now - up.last_received_s > PROTOCOL_TIMEOUT_S:
             self._upload = None
             self._ack(up.send, up.peer, M.MAV_MISSION_OPERATION_CANCELLED, up.mission_type)
-        elif now - up.last_sent_s > RETRY_S:
-            self._request(up, now)
+        elif now - up.last_sent_s > self._retry_s(up.peer):
+            self._request(up, now, again=True)
+
+    def _retry_s(self, peer: tuple[int, int]) -> float:
+        est = self.rtt.get(peer)
+        return RETRY_S if est is None else est.retry_s()
 
     @property
     def uploading(self) -> bool:
@@ -365,6 +430,7 @@ class MissionProtocol:
 
     # ---------------------------------------------------------------- download
     def on_request_list(self, msg: mav.MAVLink_message, send: Send) -> None:
+        self.stop_ack_repeats(msg)
         mtype = int(getattr(msg, "mission_type", 0))
         peer = (msg.get_srcSystem(), msg.get_srcComponent())
         if mtype not in MISSION_TYPES:
@@ -373,6 +439,7 @@ class MissionProtocol:
         send(mav.MAVLink_mission_count_message(peer[0], peer[1], len(self.plans[mtype]), mtype))
 
     def on_request(self, msg: mav.MAVLink_message, send: Send) -> None:
+        self.stop_ack_repeats(msg)
         mtype = int(getattr(msg, "mission_type", 0))
         peer = (msg.get_srcSystem(), msg.get_srcComponent())
         items = self.plans.get(mtype)

@@ -225,19 +225,69 @@ def test_mavlink_ftp_is_nakked(sim: Sim) -> None:
 
 
 def test_a_lost_final_ack_is_recovered(sim: Sim) -> None:
-    """The final MISSION_ACK goes out three times (MAVSDK waits for it without sending its
-    last item again), and once more whenever the last item is repeated (as PX4 does)."""
+    """The final MISSION_ACK goes out again FINAL_ACK_REPEATS times (MAVSDK waits for it
+    without sending its last item again), and once more whenever the last item is repeated
+    (as PX4 does)."""
+    from sitl.mavlink.mission import FINAL_ACK_GAP_S, FINAL_ACK_REPEATS
+
     n0, e0 = sim.ap.origin_ned_m[0], sim.ap.origin_ned_m[1]
     items = [wp_item(sim, k, n0 + 10 * k, e0, 10.0) for k in range(3)]
     first = upload(sim, items)
     assert first.type == M.MAV_MISSION_ACCEPTED
-    sim.step(0.5)
+    sim.step(FINAL_ACK_REPEATS * FINAL_ACK_GAP_S + 0.5)
     repeats = [m for m in sim.drain() if m.get_type() == "MISSION_ACK"]
-    assert [m.type for m in repeats] == [M.MAV_MISSION_ACCEPTED] * 2
+    assert [m.type for m in repeats] == [M.MAV_MISSION_ACCEPTED] * FINAL_ACK_REPEATS
     sim.mav.mission_item_int_send(*items[-1])  # the client did not hear any of them
     ack = sim.wait("MISSION_ACK", timeout_s=0.2, step_s=0.01)
     assert ack.type == M.MAV_MISSION_ACCEPTED
     assert len(download(sim)) == 3
+
+
+def test_final_ack_repeats_stop_when_the_client_moves_on(sim: Sim) -> None:
+    """A repeat of the last upload's ACK during the client's next transfer would be taken for
+    its answer (MAVSDK fails its next upload with a protocol error): any other mission
+    message from the client ends the repeats."""
+    n0, e0 = sim.ap.origin_ned_m[0], sim.ap.origin_ned_m[1]
+    items = [wp_item(sim, k, n0 + 10 * k, e0, 10.0) for k in range(3)]
+    assert upload(sim, items).type == M.MAV_MISSION_ACCEPTED
+    sim.mav.mission_request_list_send(1, 1, 0)  # a download at once
+    sim.step(1.0)
+    got = [m.get_type() for m in sim.drain()]
+    assert "MISSION_COUNT" in got and "MISSION_ACK" not in got
+    assert upload(sim, items).type == M.MAV_MISSION_ACCEPTED
+    sim.mav.mission_clear_all_send(1, 1, 0)
+    sim.step(1.0)
+    acks = [m for m in sim.drain() if m.get_type() == "MISSION_ACK"]
+    assert len(acks) == 1  # the clear's own
+
+
+def test_the_missing_item_is_asked_for_again_sooner_once_the_round_trip_is_known(
+    sim: Sim,
+) -> None:
+    """Before the partner has answered, a missing item is asked for again after PX4's 0.25 s;
+    once its round trip is known (it answered the first items within a physics step), after
+    the smoothed round trip and a margin, no sooner than RETRY_MIN_S (simulated time)."""
+    from sitl.mavlink.mission import RETRY_MIN_S, RETRY_S
+
+    n0, e0 = sim.ap.origin_ned_m[0], sim.ap.origin_ned_m[1]
+    items = [wp_item(sim, k, n0 + 10 * k, e0, 10.0) for k in range(6)]
+    sim.mav.mission_count_send(1, 1, len(items), 0)
+    for seq in range(3):
+        req = sim.wait("MISSION_REQUEST_INT", timeout_s=0.5, step_s=0.01)
+        assert req.seq == seq
+        sim.mav.mission_item_int_send(*items[seq])
+    times = []
+    while len(times) < 4:  # item 3 does not come: the requests for it
+        req = sim.wait("MISSION_REQUEST_INT", timeout_s=0.5, step_s=0.01)
+        assert req.seq == 3
+        times.append(sim.fleet.time_s)
+    gaps = [b - a for a, b in itertools.pairwise(times)]
+    assert all(RETRY_MIN_S <= g < RETRY_S - 0.1 for g in gaps), gaps
+    for seq in range(3, len(items)):
+        sim.mav.mission_item_int_send(*items[seq])
+        m = sim.wait(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout_s=0.5, step_s=0.01)
+        assert m.get_type() == ("MISSION_ACK" if seq == len(items) - 1 else "MISSION_REQUEST_INT")
+    assert m.type == M.MAV_MISSION_ACCEPTED
 
 
 def test_a_repeated_count_before_any_item_asks_for_item_0_again(sim: Sim) -> None:
