@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/uasnet mission run scenarios/demo.yaml --speedup 10 --out results/demo
+	$(BIN)/uasnet mission run scenarios/demo.yaml --policy policies/trained/madrl_sa_demo.onnx --speedup 10 --out results/demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -30,9 +30,9 @@ import torch
 from numpy.typing import NDArray
 
 from policies.envs.vector import UasnetVectorEnv
-from policies.learners.networks import AgentMLPs
+from policies.learners.networks import AgentMLPs, SensorQNets
 from policies.learners.replay import FrameReplay
-from policies.runtime.features import OWN_FEATURES, feature_size
+from policies.runtime.features import OWN_FEATURES, PER_SENSOR_FEATURES, feature_size
 from scenarios.schema import Problem, Scenario
 from sitl.model.world import FADED
 
@@ -62,6 +62,11 @@ class DqnConfig:
         "Feed the visit records (time since any UAV last visited each sensor) to the network; "
         "off: DRL-SA, each UAV ignores the others."
     )
+    architecture: str = doc(
+        "'mlp': the thesis' fully connected network on the whole feature vector; "
+        "'per_sensor': one scorer shared by all sensors (policies.learners.networks."
+        "SensorQNets), with the flat head."
+    )
     head: str = doc(
         "'flat': one Q per joint action (J+1) x M x L (thesis); 'branching': a factored "
         "Q = Q_sensor + Q_modulation + Q_speed, (J+1) + M + L outputs."
@@ -79,6 +84,9 @@ class DqnConfig:
         "'loop' (one after the other, as I separate DQNs)."
     )
     hidden: tuple[int, ...] = doc("Hidden layer widths (ReLU).", default=(400, 300))
+    sensor_hidden: tuple[int, ...] = doc(
+        "The per_sensor network's two hidden widths.", default=(64, 64)
+    )
     learning_rate: float = doc("Adam step size.", default=1e-3)
     gamma: float = doc("Discount factor.", default=0.99)
     batch_size: int = doc("Transitions per UAV per update.", default=100)
@@ -108,6 +116,12 @@ class DqnConfig:
         checks = [
             (self.cost_signal in ("team", "local"), "cost_signal must be 'team' or 'local'"),
             (self.head in ("flat", "branching"), "head must be 'flat' or 'branching'"),
+            (self.architecture in ("mlp", "per_sensor"),
+             "architecture must be 'mlp' or 'per_sensor'"),
+            (self.architecture == "mlp" or self.head == "flat",
+             "the per_sensor architecture scores joint actions: it needs head 'flat'"),
+            (len(self.sensor_hidden) == 2 and all(1 <= h <= 4096 for h in self.sensor_hidden),
+             "sensor_hidden must be two widths in 1..4096"),
             (self.batching in ("vmap", "loop"), "batching must be 'vmap' or 'loop'"),
             (self.loss in ("mse", "huber"), "loss must be 'mse' or 'huber'"),
             (1 <= self.n_step <= 100, "n_step must be in 1..100"),
@@ -136,18 +150,20 @@ class DqnConfig:
 
 PRESETS: dict[str, dict[str, Any]] = {
     "madrl_sa": dict(
-        cost_signal="local", visit_records=True, head="branching", mask_unreachable=True,
-        double_dqn=True, n_step=3, share_parameters=False, batching="vmap",
+        architecture="per_sensor", head="flat", cost_signal="local", visit_records=True,
+        mask_unreachable=True, double_dqn=True, n_step=3, share_parameters=False,
+        batching="vmap", num_envs=4, updates_per_step=2, target_update_every=250,
     ),
     "madrl_sa_thesis": dict(
-        cost_signal="team", visit_records=True, head="flat", mask_unreachable=False,
-        double_dqn=False, n_step=1, share_parameters=False, batching="loop",
-        epsilon_start=0.05, epsilon_end=0.05,
-        num_envs=1, buffer_size=1_000_000, target_update_every=100,
+        architecture="mlp", head="flat", cost_signal="team", visit_records=True,
+        mask_unreachable=False, double_dqn=False, n_step=1, share_parameters=False,
+        batching="loop", epsilon_start=0.05, epsilon_end=0.05, num_envs=1,
+        buffer_size=1_000_000, target_update_every=100,
     ),
     "drl_sa": dict(
-        cost_signal="local", visit_records=False, head="branching", mask_unreachable=True,
-        double_dqn=True, n_step=3, share_parameters=False, batching="vmap",
+        architecture="per_sensor", head="flat", cost_signal="local", visit_records=False,
+        mask_unreachable=True, double_dqn=True, n_step=3, share_parameters=False,
+        batching="vmap", num_envs=4, updates_per_step=2, target_update_every=250,
     ),
 }  # fmt: skip
 """The named algorithms of this file: DqnConfig field values."""
@@ -178,15 +194,28 @@ class DqnLearner:
         self.n_features = feature_size(self.n_sensors)
         out = math.prod(self.heads) if config.head == "flat" else sum(self.heads)
         generator = torch.Generator().manual_seed(int(seed))
-        self.q = AgentMLPs(
-            self.n_agents,
-            self.n_features,
-            config.hidden,
-            out,
-            config.share_parameters,
-            config.batching,
-            generator,
-        ).to(self.device)
+        self.q: AgentMLPs | SensorQNets
+        if config.architecture == "per_sensor":
+            self.q = SensorQNets(
+                self.n_agents,
+                OWN_FEATURES,
+                PER_SENSOR_FEATURES,
+                self.n_sensors,
+                config.sensor_hidden,
+                self.heads[1] * self.heads[2],
+                config.share_parameters,
+                generator,
+            ).to(self.device)
+        else:
+            self.q = AgentMLPs(
+                self.n_agents,
+                self.n_features,
+                config.hidden,
+                out,
+                config.share_parameters,
+                config.batching,
+                generator,
+            ).to(self.device)
         self.q_target = copy.deepcopy(self.q)
         for p in self.q_target.parameters():
             p.requires_grad_(False)
@@ -417,25 +446,23 @@ class DqnGreedyModule(torch.nn.Module):
     """The greedy policy of a DqnLearner as a standalone graph, what `uasnet export` writes:
     (obs [N, F], uav_index [N]) -> sensor_logits [N, J+1], modulation_logits [N, M],
     speed_logits [N, L], whose argmaxes are the argmin-Q action of each row's UAV (with the
-    unreachable sensors masked as when training). Plain matmuls: it exports to ONNX."""
+    unreachable sensors masked as when training). Every UAV's network runs on every row and
+    each row keeps its own UAV's values; plain matmuls, so it exports to ONNX."""
 
     def __init__(self, learner: DqnLearner) -> None:
         super().__init__()
         cfg = learner.config
-        self.shared = cfg.share_parameters
         self.flat = cfg.head == "flat"
         self.mask_unreachable = cfg.mask_unreachable
         self.n_agents = learner.n_agents
         self.n_sensors = learner.n_sensors
         self.heads = learner.heads
-        for k, (w, b) in enumerate(zip(learner.q.weights, learner.q.biases, strict=True)):
-            self.register_buffer(f"w{k}", w.detach().clone().cpu())
-            self.register_buffer(f"b{k}", b.detach().clone().cpu())
-        self.layers = len(learner.q.weights)
+        self.net = copy.deepcopy(learner.q).cpu().eval()
+        if isinstance(self.net, AgentMLPs):
+            self.net.batching = "matmul"
+        for p in self.net.parameters():
+            p.requires_grad_(False)
         self.register_buffer("input_mask", learner.input_mask.detach().clone().cpu())
-
-    def _layer(self, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.get_buffer(f"w{k}"), self.get_buffer(f"b{k}")
 
     def forward(
         self, obs: torch.Tensor, uav_index: torch.Tensor
@@ -443,22 +470,8 @@ class DqnGreedyModule(torch.nn.Module):
         x = obs * self.get_buffer("input_mask")
         agents = torch.arange(self.n_agents, device=obs.device)
         onehot = (uav_index[:, None] == agents[None, :]).to(obs.dtype)  # (N, A)
-        if self.shared:
-            h = torch.cat([x, onehot], dim=-1)
-            for k in range(self.layers):
-                w, b = self._layer(k)
-                h = h @ w[0] + b[0]
-                if k < self.layers - 1:
-                    h = torch.relu(h)
-            q = h
-        else:
-            h = x.unsqueeze(0).expand(self.n_agents, -1, -1)
-            for k in range(self.layers):
-                w, b = self._layer(k)
-                h = torch.matmul(h, w) + b[:, None, :]
-                if k < self.layers - 1:
-                    h = torch.relu(h)
-            q = (onehot.transpose(0, 1)[..., None] * h).sum(dim=0)  # each row's own UAV
+        every = self.net(x.unsqueeze(0).expand(self.n_agents, -1, -1))  # (A, N, out)
+        q = (onehot.transpose(0, 1)[..., None] * every).sum(dim=0)  # each row's own UAV
         j1, m, ls = self.heads
         in_range = obs[:, OWN_FEATURES : OWN_FEATURES + self.n_sensors]
         penalty = torch.cat([(1.0 - in_range) * MASKED, torch.zeros_like(in_range[:, :1])], dim=1)

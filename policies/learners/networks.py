@@ -28,7 +28,8 @@ def _mlp(
 
 
 class AgentMLPs(nn.Module):
-    """(A, N, in) -> (A, N, out): agent a's rows through agent a's network (or the shared one)."""
+    """(A, N, in) -> (A, N, out): agent a's rows through agent a's network (or the shared one);
+    batching 'vmap' or 'loop' (training) or 'matmul' (the exported graph)."""
 
     def __init__(
         self,
@@ -41,8 +42,8 @@ class AgentMLPs(nn.Module):
         generator: torch.Generator | None = None,
     ) -> None:
         super().__init__()
-        if batching not in ("vmap", "loop"):
-            raise ValueError(f"batching must be 'vmap' or 'loop', got {batching!r}")
+        if batching not in ("vmap", "loop", "matmul"):
+            raise ValueError(f"batching must be 'vmap', 'loop' or 'matmul', got {batching!r}")
         self.n_agents = n_agents
         self.shared = shared
         self.batching = batching
@@ -72,4 +73,75 @@ class AgentMLPs(nn.Module):
             return _mlp([w[0] for w in ws], [b[0] for b in bs], flat).reshape(a, n, -1)
         if self.batching == "vmap":
             return torch.vmap(_mlp)(tuple(ws), tuple(bs), x)
+        if self.batching == "matmul":  # broadcast over the agent dimension (ONNX export)
+            h = x
+            for k, (w, b) in enumerate(zip(ws, bs, strict=True)):
+                h = torch.matmul(h, w) + b[:, None, :]
+                if k < len(ws) - 1:
+                    h = torch.relu(h)
+            return h
         return torch.stack([_mlp([w[k] for w in ws], [b[k] for b in bs], x[k]) for k in range(a)])
+
+
+class SensorQNets(nn.Module):
+    """Per-sensor Q networks for I agents, one weight set shared by every sensor: sensor j's
+    row is scored from the UAV's own features and sensor j's own features (its uasnet-obs/1
+    block entries), with a mean over all sensors' hidden units as context (a DeepSets layer);
+    "nobody" is scored from that context alone. Out: (A, N, (J + 1) * M * L), the joint
+    (sensor, modulation, speed) values in the flat head's order. Learning one scorer for all
+    sensors instead of J separate output rows is what makes the sensor choice learnable from a
+    few thousand episodes. Weights carry a leading agent dimension (or one copy and a one-hot
+    UAV id) and every product broadcasts over it, so this also exports to ONNX as is."""
+
+    def __init__(
+        self,
+        n_agents: int,
+        own_features: int,
+        per_sensor_features: int,
+        n_sensors: int,
+        hidden: Sequence[int],
+        out_per_sensor: int,
+        shared: bool,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        if len(hidden) != 2:
+            raise ValueError("the per-sensor network has two hidden layers")
+        self.n_agents = n_agents
+        self.shared = shared
+        self.own = own_features
+        self.per = per_sensor_features
+        self.n_sensors = n_sensors
+        self.out_per_sensor = out_per_sensor
+        copies = 1 if shared else n_agents
+        h1, h2 = hidden
+        own_in = own_features + (n_agents if shared else 0)
+
+        def param(fan_in: int, *shape: int) -> nn.Parameter:
+            bound = 1.0 / math.sqrt(fan_in)
+            t = torch.empty(copies, *shape).uniform_(-bound, bound, generator=generator)
+            return nn.Parameter(t)
+
+        d_in = own_in + per_sensor_features
+        self.w1, self.b1 = param(d_in, d_in, h1), param(d_in, h1)
+        self.w2, self.u2, self.b2 = param(2 * h1, h1, h2), param(2 * h1, h1, h2), param(2 * h1, h2)
+        self.w3, self.b3 = param(h2, h2, out_per_sensor), param(h2, out_per_sensor)
+        self.wn, self.bn = param(h2, h2, out_per_sensor), param(h2, out_per_sensor)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        a, n, _ = x.shape
+        j = self.n_sensors
+        own = x[..., : self.own]
+        if self.shared:
+            agent_id = torch.eye(a, dtype=x.dtype, device=x.device)[:, None, :].expand(a, n, a)
+            own = torch.cat([own, agent_id], dim=-1)
+        blocks = x[..., self.own :].reshape(a, n, self.per, j).transpose(-1, -2)  # (A, N, J, per)
+        e = torch.cat([own[..., None, :].expand(a, n, j, own.shape[-1]), blocks], dim=-1)
+        h1 = torch.relu(e @ self.w1[:, None] + self.b1[:, None, None])
+        ctx1 = h1.mean(dim=2, keepdim=True)
+        h2 = torch.relu(h1 @ self.w2[:, None] + ctx1 @ self.u2[:, None] + self.b2[:, None, None])
+        q_sensor = h2 @ self.w3[:, None] + self.b3[:, None, None]  # (A, N, J, out)
+        ctx2 = h2.mean(dim=2)
+        q_nobody = ctx2 @ self.wn + self.bn[:, None]  # (A, N, out)
+        q = torch.cat([q_sensor, q_nobody[:, :, None, :]], dim=2)
+        return q.reshape(a, n, (j + 1) * self.out_per_sensor)

@@ -41,7 +41,9 @@ def observations(sc, n: int) -> Observation:
 @pytest.mark.parametrize(
     ("algo", "changes"),
     [("madrl_sa", {}), ("madrl_sa_thesis", {"num_envs": 2}), ("drl_sa", {}),
-     ("madrl_sa", {"share_parameters": True, "head": "flat", "batching": "loop"})],
+     ("madrl_sa", {"share_parameters": True}),
+     ("madrl_sa", {"architecture": "mlp", "head": "branching"}),
+     ("madrl_sa", {"architecture": "mlp", "share_parameters": True, "batching": "loop"})],
 )  # fmt: skip
 def test_exported_file_chooses_the_torch_policys_actions(
     tmp_path: Path, short_demo: Path, algo: str, changes: dict

@@ -28,7 +28,8 @@ def test_a_run_folder_holds_config_metrics_curve_checkpoints_and_policy(
                      "--config", str(cfg), "--out", str(out)) == 0  # fmt: skip
     config = json.loads((out / "config.json").read_text())
     assert config["algo"] == "madrl_sa" and config["seed"] == 3 and config["episodes"] == 4
-    assert config["config"]["hidden"] == [64, 64] and config["config"]["head"] == "branching"
+    assert config["config"]["hidden"] == [64, 64] and config["config"]["head"] == "flat"
+    assert config["config"]["architecture"] == "per_sensor"
     assert config["scenario"]["name"] == "demo_short"
     assert "uasnet train" in config["command"] and config["config_docs"]["n_step"]
     rows = list(csv.DictReader((out / "metrics.csv").open()))
