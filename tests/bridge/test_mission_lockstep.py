@@ -177,15 +177,23 @@ def test_lockstep_mission_with_its_control_port_taken_fails_clearly(tmp_path: Pa
 
 
 def test_lockstep_mission_flies_an_exported_policy_file_as_eval_does(tmp_path: Path) -> None:
-    """`uasnet mission run --lockstep` on a short signed copy: a real ONNX file, run by
-    onnxruntime in every companion process, decides exactly as it does in `uasnet eval` (the
-    companion's Observation, telemetry + radio, encodes like the world's own), every frame's
-    cost is eval's. Signed: network.signing_key_hex set, the fleet refuses unsigned messages,
-    the companions sign with the scenario's key, and the mission still flies."""
-    from tests.policy_files import write_linear_policy
+    """`uasnet mission run --lockstep` on a short signed copy: a MADRL-SA policy trained by
+    `uasnet train` and written by `uasnet export` (a real ONNX file with one network per UAV,
+    run by onnxruntime in every companion process) decides exactly as it does in `uasnet
+    eval` (the companion's Observation, telemetry + radio, encodes like the world's own),
+    every frame's cost is eval's. Signed: network.signing_key_hex set, the fleet refuses
+    unsigned messages, the companions sign with the scenario's key, and the mission still
+    flies."""
+    from tests.learn.conftest import write_config
+    from uasnet.cli import main
 
     scen = short_demo(tmp_path, frames=20, network={"signing_key_hex": "ab" * 32})
-    policy = write_linear_policy(tmp_path / "linear.onnx", load_scenario(scen), seed=7).path
+    run_dir = tmp_path / "run"
+    assert main(["train", str(scen), "--algo", "madrl_sa", "--episodes", "2", "--seed", "2",
+                 "--config", str(write_config(tmp_path)), "--out", str(run_dir),
+                 "--device", "cpu", "--quiet"]) == 0  # fmt: skip
+    policy = tmp_path / "exported.onnx"
+    assert main(["export", str(run_dir), "--out", str(policy)]) == 0
     out = tmp_path / "out"
     run = run_mission(scen, out, "--policy", str(policy), "--seed", "3")
     assert run.returncode == 0, run.stdout + run.stderr

@@ -11,6 +11,7 @@ from tests.harness.paths import ROOT
 
 TINY_CONFIG = {
     "hidden": [64, 64],
+    "sensor_hidden": [32, 32],
     "num_envs": 2,
     "batch_size": 32,
     "buffer_size": 4000,

@@ -40,8 +40,8 @@ def costs(out: Path) -> list[tuple[str, str, str]]:
 
 
 def test_a_killed_run_resumes_to_the_uninterrupted_runs_weights(tmp_path: Path) -> None:
-    scen = demo_copy(tmp_path, 30)
-    cfg = write_config(tmp_path, checkpoint_every=2, hidden=[128, 128])
+    scen = demo_copy(tmp_path, 25)
+    cfg = write_config(tmp_path, checkpoint_every=2, sensor_hidden=[32, 32])
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     done = subprocess.run(command(scen, cfg, whole), cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr

@@ -28,9 +28,10 @@ def test_the_shipped_policy_loads_for_the_demo_and_says_how_it_was_trained() -> 
     command = re.search(r"uasnet train scenarios/demo.yaml --algo madrl_sa[^\n`]*", readme)
     assert command, "the README names the command that trained it"
     assert f"--seed {policy.meta['training_seed']}" in command.group(0)
-    assert "make run" in (ROOT / "Makefile").read_text() and str(SHIPPED.relative_to(ROOT)) in (
-        ROOT / "Makefile"
-    ).read_text()
+    assert (
+        "make run" in (ROOT / "Makefile").read_text()
+        and str(SHIPPED.relative_to(ROOT)) in (ROOT / "Makefile").read_text()
+    )
 
 
 def test_the_shipped_policy_beats_chsa_on_the_demo_over_16_episodes() -> None:
