@@ -245,7 +245,7 @@ class DqnLearner:
         return (~torch.as_tensor(mask, device=self.device)).float() * MASKED
 
     def joint_values(
-        self, net: AgentMLPs, x: torch.Tensor, penalty: torch.Tensor | None = None
+        self, net: torch.nn.Module, x: torch.Tensor, penalty: torch.Tensor | None = None
     ) -> list[torch.Tensor]:
         """Flat head: [(A, N, J+1, M, L)]; branching: [(A, N, J+1), (A, N, M), (A, N, L)], the
         sensor values with the unreachable ones penalised."""
