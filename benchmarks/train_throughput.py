@@ -4,8 +4,8 @@
 - env_alone: the VectorEnv (num_envs worlds) under uniformly random actions;
 - acting: the same with the learner choosing (epsilon-greedy through its Q networks);
 - training: full training rounds (acting, storing, updating);
-- projected_thesis_budget_min: the wall time of the thesis' budget, 1,000 episodes of
-  madrl_sa_paper, at the training rate, per training seed.
+- projected_1000_episodes_min: the wall time of 1,000 episodes of the scenario at the
+  training rate, per training seed (on madrl_sa_paper: the thesis' budget).
 
 Target: the thesis budget in at most 30 minutes on the 2-core CPU, with training at least
 1/4 of the env-alone rate.
@@ -22,7 +22,6 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,10 +65,11 @@ def main() -> None:
         obs, _, _, _, info = env.step(learner.act(obs, info["sensor_mask"], 0.05))
     act_rate = frames * b * agents / (time.perf_counter() - t0)
 
-    # full training: the first round fills the memory past learning_starts, then timed rounds
+    # full training: rounds fill the memory past learning_starts, then timed rounds
     learner = runs.make_learner(replace(spec))
     env = UasnetVectorEnv(sc, num_envs=b, seed=0)
-    learner.play_round(env, spec.episodes)
+    while learner.updates == 0:
+        learner.play_round(env, spec.episodes)
     rounds = max(1, args.episodes // b)
     steps0 = learner.env_steps
     updates0 = learner.updates
@@ -95,13 +95,12 @@ def main() -> None:
             "training_over_env_alone": round(train_rate / env_rate, 3),
             "updates_per_s": round((learner.updates - updates0) / seconds, 1),
             "timed_episodes": rounds * b,
-            "projected_thesis_budget_min": round(thesis_steps / train_rate / 60, 1),
+            "projected_1000_episodes_min": round(thesis_steps / train_rate / 60, 1),
             "targets": {"thesis_budget_min": 30, "training_over_env_alone": 0.25},
             "environment": environment(),
         },
         args.out,
     )
-    np.random.default_rng(0)
 
 
 if __name__ == "__main__":

@@ -43,11 +43,9 @@ def test_a_killed_run_resumes_to_the_uninterrupted_runs_weights(tmp_path: Path) 
     scen = demo_copy(tmp_path, 25)
     cfg = write_config(tmp_path, checkpoint_every=2, sensor_hidden=[32, 32])
     whole, killed = tmp_path / "whole", tmp_path / "killed"
-    done = subprocess.run(command(scen, cfg, whole), cwd=ROOT, capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-
-    proc = subprocess.Popen(command(scen, cfg, killed), cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    quiet = {"cwd": ROOT, "stdout": subprocess.DEVNULL, "stderr": subprocess.PIPE, "text": True}
+    uninterrupted = subprocess.Popen(command(scen, cfg, whole), **quiet)
+    proc = subprocess.Popen(command(scen, cfg, killed), **quiet)
     first = killed / "checkpoints" / "episode_000002.pt"
     deadline = time.monotonic() + 120
     while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
@@ -62,6 +60,8 @@ def test_a_killed_run_resumes_to_the_uninterrupted_runs_weights(tmp_path: Path) 
     resumed = subprocess.run(command(scen, cfg, killed, "--resume"), cwd=ROOT,
                              capture_output=True, text=True)  # fmt: skip
     assert resumed.returncode == 0, resumed.stderr
+    _, err = uninterrupted.communicate(timeout=120)
+    assert uninterrupted.returncode == 0, err
     a, b = final_state(whole), final_state(killed)
     for net in ("q", "q_target"):
         assert a[net].keys() == b[net].keys()
