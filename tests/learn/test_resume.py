@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from policies.learners import runs
 from tests.harness.paths import ROOT
 from tests.learn.conftest import demo_copy, write_config
 
@@ -43,8 +44,11 @@ def test_a_killed_run_resumes_to_the_uninterrupted_runs_weights(tmp_path: Path) 
     scen = demo_copy(tmp_path, 25)
     cfg = write_config(tmp_path, checkpoint_every=2, sensor_hidden=[32, 32])
     whole, killed = tmp_path / "whole", tmp_path / "killed"
+    # the uninterrupted run in this process (one run at a time: two torch processes on two
+    # cores slow each other down several times over)
+    runs.train(str(scen), "madrl_sa", whole, str(cfg), episodes=EPISODES, seed=5,
+               device="cpu", progress=False)  # fmt: skip
     quiet = {"cwd": ROOT, "stdout": subprocess.DEVNULL, "stderr": subprocess.PIPE, "text": True}
-    uninterrupted = subprocess.Popen(command(scen, cfg, whole), **quiet)
     proc = subprocess.Popen(command(scen, cfg, killed), **quiet)
     first = killed / "checkpoints" / "episode_000002.pt"
     deadline = time.monotonic() + 120
@@ -60,8 +64,6 @@ def test_a_killed_run_resumes_to_the_uninterrupted_runs_weights(tmp_path: Path) 
     resumed = subprocess.run(command(scen, cfg, killed, "--resume"), cwd=ROOT,
                              capture_output=True, text=True)  # fmt: skip
     assert resumed.returncode == 0, resumed.stderr
-    _, err = uninterrupted.communicate(timeout=120)
-    assert uninterrupted.returncode == 0, err
     a, b = final_state(whole), final_state(killed)
     for net in ("q", "q_target"):
         assert a[net].keys() == b[net].keys()
