@@ -12,15 +12,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from scenarios.errors import UserError
+    from uasnet.commands.learners import runs_module
 
-    try:
-        from policies.learners.runs import export
-    except ImportError as exc:
-        raise UserError(
-            f"the learners need torch and onnx ({exc.name} is missing): "
-            "pip install -c constraints.txt -e '.[learn]'"
-        ) from None
+    export = runs_module().export
 
     path = export(args.run_dir, args.out, args.checkpoint)
     print(path)

@@ -21,15 +21,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from scenarios.errors import UserError
+    from uasnet.commands.learners import runs_module
 
-    try:
-        from policies.learners.runs import train
-    except ImportError as exc:
-        raise UserError(
-            f"the learners need torch and onnx ({exc.name} is missing): "
-            "pip install -c constraints.txt -e '.[learn]'"
-        ) from None
+    train = runs_module().train
 
     policy = train(
         args.scenario,
