@@ -115,7 +115,6 @@ def main() -> None:
                                  out / "eval" / f"{name}_s{seed}")  # fmt: skip
             walls.append(wall_s(run))
             costs = [float(r["cost"]) for r in csv.DictReader((run / "metrics.csv").open())]
-            curves.setdefault(name, []).extend([])
             if seed == seeds[0]:
                 curves[name] = costs
         rows[name] = {**summary(episodes), "train_wall_s": walls, "algo": algo, "changes": changes}

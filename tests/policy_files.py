@@ -4,7 +4,6 @@ reference of what they compute."""
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -13,7 +12,8 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-from policies.runtime.features import FEATURES_VERSION, encode, feature_size
+from policies.runtime.features import encode, feature_size
+from policies.runtime.onnx_policy import format_metadata
 from scenarios.schema import Problem, Scenario
 from sitl.model.interface import Observation
 
@@ -35,19 +35,7 @@ class LinearPolicyFile:
 
 
 def metadata(scenario: Scenario, **overrides: Any) -> dict[str, str]:
-    meta = {
-        "uasnet_format": "uasnet-policy/1",
-        "algorithm": "test_linear",
-        "scenario": scenario.name,
-        "problem": scenario.problem.value,
-        "n_sensors": str(scenario.sensors.count),
-        "n_uavs": str(scenario.fleet.count),
-        "features": FEATURES_VERSION,
-        "feature_size": str(feature_size(scenario.sensors.count)),
-    }
-    if scenario.problem is Problem.PACKET_LOSS:
-        meta["max_modulation"] = str(scenario.channel.max_modulation)
-        meta["speed_levels_m_s"] = json.dumps(list(scenario.fleet.speed_levels_m_s))
+    meta = format_metadata(scenario, "test_linear")
     meta.update({k: str(v) for k, v in overrides.items() if v is not None})
     for k in [k for k, v in overrides.items() if v is None]:
         meta.pop(k, None)

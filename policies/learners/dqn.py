@@ -474,9 +474,8 @@ class DqnGreedyModule(torch.nn.Module):
         q = (onehot.transpose(0, 1)[..., None] * every).sum(dim=0)  # each row's own UAV
         j1, m, ls = self.heads
         in_range = obs[:, OWN_FEATURES : OWN_FEATURES + self.n_sensors]
-        penalty = torch.cat([(1.0 - in_range) * MASKED, torch.zeros_like(in_range[:, :1])], dim=1)
-        if not self.mask_unreachable:
-            penalty = penalty * 0.0
+        unreachable = (1.0 - in_range) * MASKED if self.mask_unreachable else in_range * 0.0
+        penalty = torch.cat([unreachable, torch.zeros_like(in_range[:, :1])], dim=1)
         if self.flat:
             joint = q.reshape(-1, j1, m, ls) + penalty[:, :, None, None]
             idx = joint.reshape(joint.shape[0], -1).argmin(dim=1)

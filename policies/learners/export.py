@@ -4,7 +4,6 @@ and the same graph as an in-process torch Policy (what the export is checked aga
 from __future__ import annotations
 
 import io
-import json
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -13,11 +12,11 @@ import numpy as np
 import onnx
 import torch
 
-from policies.runtime.features import FEATURES_VERSION, encode, feature_size
-from policies.runtime.onnx_policy import FORMAT, OUTPUTS
+from policies.runtime.features import encode, feature_size
+from policies.runtime.onnx_policy import OUTPUTS, decode_outputs, format_metadata
 from scenarios.files import atomic_path
-from scenarios.schema import Problem, Scenario
-from sitl.model.interface import NO_SENSOR, Action, Observation
+from scenarios.schema import Scenario
+from sitl.model.interface import Action, Observation
 
 ONNX_OPSET = 17
 
@@ -25,22 +24,7 @@ ONNX_OPSET = 17
 def policy_metadata(
     scenario: Scenario, algorithm: str, trained_frames: int, extra: dict[str, str] | None = None
 ) -> dict[str, str]:
-    meta = {
-        "uasnet_format": FORMAT,
-        "algorithm": algorithm,
-        "scenario": scenario.name,
-        "problem": scenario.problem.value,
-        "n_sensors": str(scenario.sensors.count),
-        "n_uavs": str(scenario.fleet.count),
-        "features": FEATURES_VERSION,
-        "feature_size": str(feature_size(scenario.sensors.count)),
-        "trained_frames": str(trained_frames),
-    }
-    if scenario.problem is Problem.PACKET_LOSS:
-        meta["max_modulation"] = str(scenario.channel.max_modulation)
-        meta["speed_levels_m_s"] = json.dumps([float(v) for v in scenario.fleet.speed_levels_m_s])
-    meta.update(extra or {})
-    return meta
+    return format_metadata(scenario, algorithm, trained_frames=str(trained_frames), **(extra or {}))
 
 
 def write_onnx(
@@ -86,23 +70,16 @@ class TorchGreedyPolicy:
         self.scenario = scenario
         self.problem = scenario.problem
         self.name = name
-        self.levels = np.asarray(scenario.fleet.speed_levels_m_s, dtype=np.float64)
 
     def reset(self, seed: int | Sequence[int]) -> None:
         return None
 
     def act(self, obs: Observation) -> Action:
-        shape = obs.batch_shape
         x = encode(obs, self.scenario).reshape(-1, feature_size(obs.n_sensors))
         idx = np.asarray(obs.uav_index, dtype=np.int64).reshape(-1)
         with torch.no_grad():
-            out = [o.numpy() for o in self.module(torch.from_numpy(x), torch.from_numpy(idx))]
-        j = obs.n_sensors
-        pick = np.argmax(out[0], axis=-1)
-        sensor = np.where(pick >= j, NO_SENSOR, pick).reshape(shape)
-        if self.problem is Problem.PACKET_LOSS:
-            phi = (np.argmax(out[1], axis=-1) + 1).reshape(shape)
-            speed = self.levels[np.argmax(out[2], axis=-1)].reshape(shape)
-            return Action.packet_loss(sensor, phi, speed)
-        vel = out[1].astype(np.float64).reshape(*shape, 2)
-        return Action.aoi(sensor, vel, self.scenario.aoi_modulation)
+            out = self.module(torch.from_numpy(x), torch.from_numpy(idx))
+        names = OUTPUTS[self.scenario.problem]
+        return decode_outputs(
+            self.scenario, {n: o.numpy() for n, o in zip(names, out, strict=True)}, obs.batch_shape
+        )

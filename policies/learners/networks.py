@@ -27,6 +27,15 @@ def _mlp(
     return x
 
 
+def stacked_uniform(
+    copies: int, fan_in: int, shape: tuple[int, ...], generator: torch.Generator | None
+) -> nn.Parameter:
+    """`copies` stacked tensors of `shape`, uniform in +-1/sqrt(fan_in) (nn.Linear's init)."""
+    bound = 1.0 / math.sqrt(fan_in)
+    t = torch.empty(copies, *shape).uniform_(-bound, bound, generator=generator)
+    return nn.Parameter(t)
+
+
 class AgentMLPs(nn.Module):
     """(A, N, in) -> (A, N, out): agent a's rows through agent a's network (or the shared one);
     batching 'vmap' or 'loop' (training) or 'matmul' (the exported graph)."""
@@ -54,11 +63,8 @@ class AgentMLPs(nn.Module):
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
         for fan_in, fan_out in itertools.pairwise(sizes):
-            bound = 1.0 / math.sqrt(fan_in)
-            w = torch.empty(copies, fan_in, fan_out).uniform_(-bound, bound, generator=generator)
-            b = torch.empty(copies, fan_out).uniform_(-bound, bound, generator=generator)
-            self.weights.append(nn.Parameter(w))
-            self.biases.append(nn.Parameter(b))
+            self.weights.append(stacked_uniform(copies, fan_in, (fan_in, fan_out), generator))
+            self.biases.append(stacked_uniform(copies, fan_in, (fan_out,), generator))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         a, n, _ = x.shape
@@ -118,9 +124,7 @@ class SensorQNets(nn.Module):
         own_in = own_features + (n_agents if shared else 0)
 
         def param(fan_in: int, *shape: int) -> nn.Parameter:
-            bound = 1.0 / math.sqrt(fan_in)
-            t = torch.empty(copies, *shape).uniform_(-bound, bound, generator=generator)
-            return nn.Parameter(t)
+            return stacked_uniform(copies, fan_in, shape, generator)
 
         d_in = own_in + per_sensor_features
         self.w1, self.b1 = param(d_in, d_in, h1), param(d_in, h1)

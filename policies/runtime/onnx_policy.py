@@ -46,6 +46,40 @@ OUTPUTS = {
 }
 
 
+def format_metadata(scenario: Scenario, algorithm: str, **extra: str) -> dict[str, str]:
+    """The metadata of a uasnet-policy/1 file for `scenario` (plus `extra` fields)."""
+    meta = {
+        "uasnet_format": FORMAT,
+        "algorithm": algorithm,
+        "scenario": scenario.name,
+        "problem": scenario.problem.value,
+        "n_sensors": str(scenario.sensors.count),
+        "n_uavs": str(scenario.fleet.count),
+        "features": FEATURES_VERSION,
+        "feature_size": str(feature_size(scenario.sensors.count)),
+    }
+    if scenario.problem is Problem.PACKET_LOSS:
+        meta["max_modulation"] = str(scenario.channel.max_modulation)
+        meta["speed_levels_m_s"] = json.dumps([float(v) for v in scenario.fleet.speed_levels_m_s])
+    meta.update(extra)
+    return meta
+
+
+def decode_outputs(scenario: Scenario, outputs: dict[str, Any], shape: tuple[int, ...]) -> Action:
+    """The greedy Action of a policy's outputs (the names of OUTPUTS, one row per UAV) for
+    an observation of leading shape `shape`."""
+    j = scenario.sensors.count
+    pick = np.argmax(outputs["sensor_logits"], axis=-1)
+    sensor = np.where(pick >= j, NO_SENSOR, pick).reshape(shape)
+    if scenario.problem is Problem.PACKET_LOSS:
+        levels = np.asarray(scenario.fleet.speed_levels_m_s, dtype=np.float64)
+        phi = (np.argmax(outputs["modulation_logits"], axis=-1) + 1).reshape(shape)
+        speed = levels[np.argmax(outputs["speed_logits"], axis=-1)].reshape(shape)
+        return Action.packet_loss(sensor, phi, speed)
+    vel = np.asarray(outputs["velocity_ne_m_s"], dtype=np.float64).reshape(*shape, 2)
+    return Action.aoi(sensor, vel, scenario.aoi_modulation)
+
+
 class OnnxPolicy:
     """A policy from an exported ONNX file (format above), for one scenario."""
 
@@ -75,9 +109,6 @@ class OnnxPolicy:
         self.name = f"{self.meta.get('algorithm', 'onnx')}:{self.path.name}"
         self._check_metadata()
         self._check_io()
-        self.levels = np.asarray(
-            json.loads(self.meta.get("speed_levels_m_s", "[]")), dtype=np.float64
-        )
         self._state: np.ndarray | None = None
 
     # ------------------------------------------------------------ checks
@@ -215,12 +246,4 @@ class OnnxPolicy:
                 raise PolicyError(f"policy file {self.path}: output {name!r} is not finite")
         if self.recurrent:
             self._state = np.asarray(out["state_out"], dtype=np.float32)
-        j = obs.n_sensors
-        pick = np.argmax(out["sensor_logits"], axis=-1)
-        sensor = np.where(pick >= j, NO_SENSOR, pick).reshape(shape)
-        if self.problem is Problem.PACKET_LOSS:
-            phi = (np.argmax(out["modulation_logits"], axis=-1) + 1).reshape(shape)
-            speed = self.levels[np.argmax(out["speed_logits"], axis=-1)].reshape(shape)
-            return Action.packet_loss(sensor, phi, speed)
-        vel = np.asarray(out["velocity_ne_m_s"], dtype=np.float64).reshape(*shape, 2)
-        return Action.aoi(sensor, vel, self.scenario.aoi_modulation)
+        return decode_outputs(self.scenario, out, shape)
