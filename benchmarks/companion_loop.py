@@ -44,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mission_common import mission_command  # noqa: E402
 
-from tests.harness.ports import free_udp_block  # noqa: E402
+from tests.harness.ports import free_api_block, free_gcs_port, free_udp_block  # noqa: E402
 
 CLI = [sys.executable, "-m", "uasnet"]
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
@@ -181,7 +181,7 @@ def latency(scenario: str, speedup: float, policy: str, tmp: Path) -> dict[str, 
     sc = load_scenario(scenario)
     n = sc.fleet.count
     taken: set[int] = set()
-    api, gcs, radio = free_udp_block(n, taken), free_udp_block(1, taken), free_udp_block(n, taken)
+    api, gcs, radio = free_api_block(n, taken), free_gcs_port(n, taken), free_udp_block(n, taken)
     # start the episode once every companion is in control, where the fleet offers that
     from sitl.episode_start import EPISODE_STARTS
 

@@ -43,7 +43,7 @@ from tests.harness.mission import (
     statustexts,
 )
 from tests.harness.paths import ROOT
-from tests.harness.ports import free_udp_block
+from tests.harness.ports import free_api_block, free_gcs_port, free_udp_block
 
 pytestmark = pytest.mark.timeout(420)
 SHORT_FRAMES = 30
@@ -163,11 +163,11 @@ def test_lockstep_mission_with_its_control_port_taken_fails_clearly(tmp_path: Pa
         squatter.bind(("127.0.0.1", 0))
         port = squatter.getsockname()[1]
         taken = {port}
-        api, radio = free_udp_block(3, taken), free_udp_block(3, taken)
+        api, radio = free_api_block(3, taken), free_udp_block(3, taken)
         run = subprocess.run(
             [sys.executable, "-m", "uasnet", "mission", "run", str(scen), "--lockstep",
              "--out", str(tmp_path / "out"), "--api-base-port", str(api),
-             "--gcs-port", str(free_udp_block(1, taken)), "--radio-base-port", str(radio),
+             "--gcs-port", str(free_gcs_port(3, taken)), "--radio-base-port", str(radio),
              "--control-port", str(port), "--quiet"],
             capture_output=True, text=True, timeout=120, cwd=ROOT,
         )  # fmt: skip

@@ -12,7 +12,7 @@ import yaml
 from pymavlink import mavutil
 
 from tests.harness.paths import ROOT
-from tests.harness.ports import free_udp_block
+from tests.harness.ports import free_api_block, free_gcs_port, free_udp_block
 
 COST_FIELDS = ("fading_loss", "overflow", "delivered", "transmissions", "collisions")
 """The per-frame costs a mission's records and `uasnet eval` are compared on."""
@@ -34,8 +34,8 @@ def mission_command(scen: Path, out: Path, *extra: str, lockstep: bool = True) -
     """The command line of a 3-UAV mission on free ports (lockstep, or `extra` says the
     speed-up)."""
     taken: set[int] = set()
-    api, radio = free_udp_block(3, taken), free_udp_block(3, taken)
-    gcs, control = free_udp_block(1, taken), free_udp_block(1, taken)
+    api, radio = free_api_block(3, taken), free_udp_block(3, taken)
+    gcs, control = free_gcs_port(3, taken), free_udp_block(1, taken)
     cmd = [sys.executable, "-m", "uasnet", "mission", "run", str(scen), "--out", str(out),
            "--api-base-port", str(api), "--gcs-port", str(gcs), "--radio-base-port",
            str(radio), "--quiet"]  # fmt: skip

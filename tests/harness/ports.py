@@ -14,6 +14,8 @@ import random
 import socket
 from pathlib import Path
 
+from scenarios.schema import PX4_API_LOCAL_OFFSET, PX4_GCS_LOCAL_OFFSET
+
 LOWEST = 20_000
 """Clear of the well-known MAVLink ports (14540-14600, 14550, 18570-18600)."""
 OFFSET_ROOM = 4_100
@@ -41,16 +43,18 @@ def free_udp_port() -> int:
     return free_udp_block(1)
 
 
-def free_udp_block(n: int, taken: set[int] | None = None, attempts: int = 200) -> int:
-    """A base port with n consecutive UDP ports free on 127.0.0.1 (probed, then released),
-    none of them in `taken`, which gets them added (so one caller never hands out a port
-    twice)."""
+def free_udp_block(
+    n: int, taken: set[int] | None = None, attempts: int = 200, offsets: tuple[int, ...] = (0,)
+) -> int:
+    """A base port with the n consecutive UDP ports base + o + k (k < n) free on 127.0.0.1 for
+    every o in `offsets` (probed, then released), none of them in `taken`, which gets them
+    added (so one caller never hands out a port twice)."""
     taken = set() if taken is None else taken
     top = _ephemeral_low() - OFFSET_ROOM - n
     for _ in range(attempts):
         base = _draw.randrange(LOWEST, top) if top > LOWEST else _kernel_port()
-        ports = set(range(base, base + n))
-        if base + n >= 65000 or ports & taken or any(p in AVOID for p in ports):
+        ports = {base + o + k for o in offsets for k in range(n)}
+        if max(ports) >= 65000 or ports & taken or any(p in AVOID for p in ports):
             continue
         socks = []
         try:
@@ -66,3 +70,15 @@ def free_udp_block(n: int, taken: set[int] | None = None, attempts: int = 200) -
         taken |= ports
         return base
     raise RuntimeError("no free block of UDP ports on 127.0.0.1")
+
+
+def free_api_block(n: int, taken: set[int]) -> int:
+    """An API base port for n vehicles that bind PX4's layout (vehicle k: base + 40 + k, its
+    partner base + k): every port of both blocks free and added to `taken`."""
+    return free_udp_block(n, taken, offsets=(0, PX4_API_LOCAL_OFFSET))
+
+
+def free_gcs_port(n: int, taken: set[int]) -> int:
+    """A GCS port for n vehicles that bind PX4's layout (vehicle k: port + 4020 + k): all of
+    them free and added to `taken`."""
+    return free_udp_block(n, taken, offsets=(0, PX4_GCS_LOCAL_OFFSET))

@@ -20,7 +20,7 @@ from sitl.model.geodesy import ned_to_geodetic
 from sitl.radio.standalone import TelemetryPositions, pymavlink_url
 from sitl.records import read_records
 from tests.harness.paths import ROOT
-from tests.harness.ports import free_udp_block
+from tests.harness.ports import free_api_block, free_gcs_port, free_udp_block
 
 SHORT = """
 name: radio_standalone
@@ -57,7 +57,7 @@ def test_companions_fly_against_an_external_sitl_with_the_standalone_radio(
     scen = tmp_path / "short.yaml"
     scen.write_text(SHORT)
     taken: set[int] = set()
-    api, gcs, radio = free_udp_block(2, taken), free_udp_block(1, taken), free_udp_block(2, taken)
+    api, gcs, radio = free_api_block(2, taken), free_gcs_port(2, taken), free_udp_block(2, taken)
     speed = "5"
     fleet_log, radio_log = tmp_path / "fleet.log", tmp_path / "radio.log"
     fleet = _spawn(["sitl", "serve", str(scen), "--speedup", speed, "--api-base-port",

@@ -32,7 +32,7 @@ from sitl.model.world import FrameResult
 from sitl.radio.frames import FrameRecord
 from sitl.records import read_records, record_to_dict, write_records
 from tests.harness.paths import ROOT
-from tests.harness.ports import free_udp_block, free_udp_port
+from tests.harness.ports import free_api_block, free_gcs_port, free_udp_block, free_udp_port
 from tests.harness.radio import TimedRadio, assert_real_time_frames_explained
 
 ALTITUDE_M = 12.0
@@ -397,8 +397,9 @@ def _read_line(p: subprocess.Popen, needle: str, timeout_s: float) -> str:
 @pytest.mark.timeout(40)
 @pytest.mark.realtime
 def test_serve_radio_answers_scans_and_sigterm_writes_records(tmp_path: Path) -> None:
-    radio_base = free_udp_block(2)
-    sc = write_scenario(tmp_path, free_udp_block(2), free_udp_port())
+    taken: set[int] = set()
+    radio_base = free_udp_block(2, taken)
+    sc = write_scenario(tmp_path, free_api_block(2, taken), free_gcs_port(2, taken))
     records = tmp_path / "records.jsonl"
     args = ["--no-tlog", "--speedup", "4", "--radio", "--radio-base-port", str(radio_base)]
     args += ["--radio-start", "now", "--records", str(records)]
@@ -449,7 +450,8 @@ def test_serve_radio_answers_scans_and_sigterm_writes_records(tmp_path: Path) ->
 
 @pytest.mark.timeout(30)
 def test_serve_records_needs_radio(tmp_path: Path) -> None:
-    sc = write_scenario(tmp_path, free_udp_block(2), free_udp_port())
+    taken: set[int] = set()
+    sc = write_scenario(tmp_path, free_api_block(2, taken), free_gcs_port(2, taken))
     r = subprocess.run(
         [
             sys.executable,
@@ -484,9 +486,9 @@ def test_takeoff_helper_reaches_loiter() -> None:
 
 @pytest.mark.timeout(40)
 def test_serve_lockstep_radio_holds_time_until_every_uav_beacons(tmp_path: Path) -> None:
-    radio_base = free_udp_block(2)
-    ctl_port = free_udp_port()
-    sc = write_scenario(tmp_path, free_udp_block(2), free_udp_port())
+    taken: set[int] = set()
+    radio_base, ctl_port = free_udp_block(2, taken), free_udp_block(1, taken)
+    sc = write_scenario(tmp_path, free_api_block(2, taken), free_gcs_port(2, taken))
     records = tmp_path / "records.jsonl"
     args = ["--no-tlog", "--lockstep", "--control-port", str(ctl_port), "--radio"]
     args += ["--radio-base-port", str(radio_base), "--radio-start", "now", "--radio-wait-s", "0.3"]

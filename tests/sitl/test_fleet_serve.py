@@ -15,7 +15,7 @@ import yaml
 from pymavlink import mavutil
 
 from tests.harness.paths import ROOT
-from tests.harness.ports import free_udp_block, free_udp_port
+from tests.harness.ports import free_api_block, free_gcs_port, free_udp_block, free_udp_port
 from tests.harness.sitl import M, make_scenario
 
 pytestmark = pytest.mark.timeout(90)
@@ -119,8 +119,9 @@ def test_serve_bad_scenario_is_one_clear_message(tmp_path: Path) -> None:
 
 @pytest.mark.realtime
 def test_serve_link_loss_drops_datagrams_and_refuses_nonsense(tmp_path: Path) -> None:
-    api = free_udp_block(1)
-    sc = write_scenario(tmp_path, 1, api_base_port=api, gcs_port=free_udp_port())
+    taken: set[int] = set()
+    api = free_api_block(1, taken)
+    sc = write_scenario(tmp_path, 1, api_base_port=api, gcs_port=free_gcs_port(1, taken))
     for bad in ("1.5", "-0.1"):
         p = serve(str(sc), "--no-tlog", "--link-loss", bad)
         _out, err = p.communicate(timeout=30)
@@ -150,9 +151,10 @@ def test_serve_link_loss_drops_datagrams_and_refuses_nonsense(tmp_path: Path) ->
 def test_serve_control_port_cuts_a_link_in_real_time(tmp_path: Path) -> None:
     """A harness outside the process blacks out vehicle 0's links over the control port;
     its client sees the heartbeats stop for the blackout, then come back."""
-    api = free_udp_block(1)
-    sc = write_scenario(tmp_path, 1, api_base_port=api, gcs_port=free_udp_port())
-    ctl_port = free_udp_port()
+    taken: set[int] = set()
+    api = free_api_block(1, taken)
+    sc = write_scenario(tmp_path, 1, api_base_port=api, gcs_port=free_gcs_port(1, taken))
+    ctl_port = free_udp_block(1, taken)
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api}", source_system=255)
     p = serve(str(sc), "--no-tlog", "--speedup", "5", "--control-port", str(ctl_port))
     ctl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -199,10 +201,11 @@ def test_serve_control_port_cuts_a_link_in_real_time(tmp_path: Path) -> None:
 
 
 def test_serve_port_in_use_is_one_clear_message(tmp_path: Path) -> None:
-    base = free_udp_block(4)
+    taken: set[int] = set()
+    base = free_api_block(1, taken)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as blocker:
         blocker.bind(("127.0.0.1", base + 40))  # the vehicle's own API port
-        sc = write_scenario(tmp_path, 1, api_base_port=base, gcs_port=free_udp_port())
+        sc = write_scenario(tmp_path, 1, api_base_port=base, gcs_port=free_gcs_port(1, taken))
         p = serve(str(sc), "--no-tlog")
         _out, err = p.communicate(timeout=30)
     assert p.returncode == 2 and "Traceback" not in err
@@ -254,9 +257,10 @@ def test_serve_sigterm_closes_cleanly_with_readable_tlogs(tmp_path: Path) -> Non
 
 
 def test_serve_lockstep_time_moves_only_when_told(tmp_path: Path) -> None:
-    base = free_udp_block(2)
-    ctl_port = free_udp_port()
-    sc = write_scenario(tmp_path, 1, api_base_port=base, gcs_port=free_udp_port())
+    taken: set[int] = set()
+    base = free_api_block(1, taken)
+    ctl_port = free_udp_block(1, taken)
+    sc = write_scenario(tmp_path, 1, api_base_port=base, gcs_port=free_gcs_port(1, taken))
     p = serve(str(sc), "--lockstep", "--control-port", str(ctl_port), "--no-tlog")
     ctl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     ctl.settimeout(1.0)

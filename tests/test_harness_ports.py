@@ -1,0 +1,48 @@
+"""The test harness hands out ports a process may bind, offsets included (a flaky suite is a
+blocker: a mission once bound its radio on the port its own vehicle's API link took)."""
+
+from __future__ import annotations
+
+import socket
+from pathlib import Path
+
+from scenarios.schema import PX4_API_LOCAL_OFFSET, PX4_GCS_LOCAL_OFFSET
+from tests.harness.mission import mission_command
+from tests.harness.ports import free_api_block, free_gcs_port, free_udp_block
+
+
+def test_offset_blocks_reserve_every_port_a_fleet_binds() -> None:
+    for _ in range(200):
+        taken: set[int] = set()
+        api, gcs = free_api_block(3, taken), free_gcs_port(3, taken)
+        radio, control = free_udp_block(3, taken), free_udp_block(1, taken)
+        bound = [api + k for k in range(3)] + [api + PX4_API_LOCAL_OFFSET + k for k in range(3)]
+        bound += [gcs] + [gcs + PX4_GCS_LOCAL_OFFSET + k for k in range(3)]
+        bound += [radio + k for k in range(3)] + [control]
+        assert len(set(bound)) == len(bound), (api, gcs, radio, control)
+        assert set(bound) <= taken
+
+
+def test_a_mission_command_never_binds_one_port_twice() -> None:
+    for _ in range(3000):
+        cmd = mission_command(Path("s.yaml"), Path("o"))
+        names = ("--api-base-port", "--gcs-port", "--radio-base-port", "--control-port")
+        arg = {name: int(cmd[cmd.index(name) + 1]) for name in names}
+        api, gcs = arg["--api-base-port"], arg["--gcs-port"]
+        bound = [api + k for k in range(3)] + [api + PX4_API_LOCAL_OFFSET + k for k in range(3)]
+        bound += [gcs] + [gcs + PX4_GCS_LOCAL_OFFSET + k for k in range(3)]
+        bound += [arg["--radio-base-port"] + k for k in range(3)] + [arg["--control-port"]]
+        assert len(set(bound)) == len(bound), cmd
+
+
+def test_a_block_is_bindable() -> None:
+    taken: set[int] = set()
+    base = free_api_block(2, taken)
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in taken]
+    try:
+        for s, port in zip(socks, sorted(taken), strict=True):
+            s.bind(("127.0.0.1", port))
+    finally:
+        for s in socks:
+            s.close()
+    assert base in taken and base + PX4_API_LOCAL_OFFSET + 1 in taken
