@@ -34,7 +34,7 @@ ABLATION = {
     "madrl_sa": {},
     "team_cost": {"cost_signal": "team"},
     "no_masking": {"mask_unreachable": False},
-    "flat_head": {"head": "flat"},
+    "branching_head": {"head": "branching"},
     "no_double": {"double_dqn": False},
     "one_step": {"n_step": 1},
     "shared_parameters": {"share_parameters": True},

@@ -65,7 +65,7 @@ class DqnConfig:
     architecture: str = doc(
         "'mlp': the thesis' fully connected network on the whole feature vector; "
         "'per_sensor': one scorer shared by all sensors (policies.learners.networks."
-        "SensorQNets), with the flat head."
+        "SensorQNets)."
     )
     head: str = doc(
         "'flat': one Q per joint action (J+1) x M x L (thesis); 'branching': a factored "
@@ -118,8 +118,6 @@ class DqnConfig:
             (self.head in ("flat", "branching"), "head must be 'flat' or 'branching'"),
             (self.architecture in ("mlp", "per_sensor"),
              "architecture must be 'mlp' or 'per_sensor'"),
-            (self.architecture == "mlp" or self.head == "flat",
-             "the per_sensor architecture scores joint actions: it needs head 'flat'"),
             (len(self.sensor_hidden) == 2 and all(1 <= h <= 4096 for h in self.sensor_hidden),
              "sensor_hidden must be two widths in 1..4096"),
             (self.batching in ("vmap", "loop"), "batching must be 'vmap' or 'loop'"),
@@ -205,6 +203,7 @@ class DqnLearner:
                 self.heads[1] * self.heads[2],
                 config.share_parameters,
                 generator,
+                self.heads[1:] if config.head == "branching" else None,
             ).to(self.device)
         else:
             self.q = AgentMLPs(

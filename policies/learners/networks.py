@@ -94,7 +94,9 @@ class SensorQNets(nn.Module):
     row is scored from the UAV's own features and sensor j's own features (its uasnet-obs/1
     block entries), with a mean over all sensors' hidden units as context (a DeepSets layer);
     "nobody" is scored from that context alone. Out: (A, N, (J + 1) * M * L), the joint
-    (sensor, modulation, speed) values in the flat head's order. Learning one scorer for all
+    (sensor, modulation, speed) values in the flat head's order; or, with `branching` widths
+    (M, L), the factored head's (A, N, (J + 1) + M + L): one value per sensor (and "nobody")
+    plus modulation and speed values from the context. Learning one scorer for all
     sensors instead of J separate output rows is what makes the sensor choice learnable from a
     few thousand episodes. Weights carry a leading agent dimension (or one copy and a one-hot
     UAV id) and every product broadcasts over it, so this also exports to ONNX as is."""
@@ -109,6 +111,7 @@ class SensorQNets(nn.Module):
         out_per_sensor: int,
         shared: bool,
         generator: torch.Generator | None = None,
+        branching: tuple[int, int] | None = None,
     ) -> None:
         super().__init__()
         if len(hidden) != 2:
@@ -118,7 +121,9 @@ class SensorQNets(nn.Module):
         self.own = own_features
         self.per = per_sensor_features
         self.n_sensors = n_sensors
-        self.out_per_sensor = out_per_sensor
+        self.branching = branching
+        self.out_per_sensor = 1 if branching else out_per_sensor
+        out_per_sensor = self.out_per_sensor
         copies = 1 if shared else n_agents
         h1, h2 = hidden
         own_in = own_features + (n_agents if shared else 0)
@@ -131,6 +136,8 @@ class SensorQNets(nn.Module):
         self.w2, self.u2, self.b2 = param(2 * h1, h1, h2), param(2 * h1, h1, h2), param(2 * h1, h2)
         self.w3, self.b3 = param(h2, h2, out_per_sensor), param(h2, out_per_sensor)
         self.wn, self.bn = param(h2, h2, out_per_sensor), param(h2, out_per_sensor)
+        if branching:
+            self.wb, self.bb = param(h2, h2, sum(branching)), param(h2, sum(branching))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         a, n, _ = x.shape
@@ -148,4 +155,7 @@ class SensorQNets(nn.Module):
         ctx2 = h2.mean(dim=2)
         q_nobody = ctx2 @ self.wn + self.bn[:, None]  # (A, N, out)
         q = torch.cat([q_sensor, q_nobody[:, :, None, :]], dim=2)
+        if self.branching:
+            q_rest = ctx2 @ self.wb + self.bb[:, None]  # (A, N, M + L)
+            return torch.cat([q[..., 0], q_rest], dim=-1)
         return q.reshape(a, n, (j + 1) * self.out_per_sensor)

@@ -43,6 +43,7 @@ def observations(sc, n: int) -> Observation:
     [("madrl_sa", {}), ("madrl_sa_thesis", {"num_envs": 2}), ("drl_sa", {}),
      ("madrl_sa", {"share_parameters": True}),
      ("madrl_sa", {"architecture": "mlp", "head": "branching"}),
+     ("madrl_sa", {"head": "branching"}),
      ("madrl_sa", {"architecture": "mlp", "share_parameters": True, "batching": "loop"})],
 )  # fmt: skip
 def test_exported_file_chooses_the_torch_policys_actions(
