@@ -89,6 +89,13 @@ class AgentMLPs(nn.Module):
         return torch.stack([_mlp([w[k] for w in ws], [b[k] for b in bs], x[k]) for k in range(a)])
 
 
+def _per_agent(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """(A, N, J, d) @ (A, d, h) -> (A, N, J, h) as one (A, N * J, d) batched product (a
+    broadcast over N would copy the weights N times, forward and backward)."""
+    a, n, j, d = x.shape
+    return (x.reshape(a, n * j, d) @ w).reshape(a, n, j, w.shape[-1])
+
+
 class SensorQNets(nn.Module):
     """Per-sensor Q networks for I agents, one weight set shared by every sensor: sensor j's
     row is scored from the UAV's own features and sensor j's own features (its uasnet-obs/1
@@ -148,10 +155,11 @@ class SensorQNets(nn.Module):
             own = torch.cat([own, agent_id], dim=-1)
         blocks = x[..., self.own :].reshape(a, n, self.per, j).transpose(-1, -2)  # (A, N, J, per)
         e = torch.cat([own[..., None, :].expand(a, n, j, own.shape[-1]), blocks], dim=-1)
-        h1 = torch.relu(e @ self.w1[:, None] + self.b1[:, None, None])
-        ctx1 = h1.mean(dim=2, keepdim=True)
-        h2 = torch.relu(h1 @ self.w2[:, None] + ctx1 @ self.u2[:, None] + self.b2[:, None, None])
-        q_sensor = h2 @ self.w3[:, None] + self.b3[:, None, None]  # (A, N, J, out)
+        h1 = torch.relu(_per_agent(e, self.w1) + self.b1[:, None, None])
+        ctx1 = h1.mean(dim=2)
+        context = (ctx1 @ self.u2)[:, :, None]  # (A, N, 1, h2)
+        h2 = torch.relu(_per_agent(h1, self.w2) + context + self.b2[:, None, None])
+        q_sensor = _per_agent(h2, self.w3) + self.b3[:, None, None]  # (A, N, J, out)
         ctx2 = h2.mean(dim=2)
         q_nobody = ctx2 @ self.wn + self.bn[:, None]  # (A, N, out)
         q = torch.cat([q_sensor, q_nobody[:, :, None, :]], dim=2)
