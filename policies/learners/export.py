@@ -28,13 +28,20 @@ def policy_metadata(
 
 
 def write_onnx(
-    module: torch.nn.Module, scenario: Scenario, metadata: dict[str, str], out: str | Path
+    module: torch.nn.Module,
+    scenario: Scenario,
+    metadata: dict[str, str],
+    out: str | Path,
+    state_width: int = 0,
 ) -> Path:
-    """Export `module` (obs [N, F] float32, uav_index [N] int64) -> the problem's outputs, with
-    `metadata`, atomically to `out`."""
+    """Export `module` (obs [N, F] float32, uav_index [N] int64 [, state_in [N, state_width]])
+    -> the problem's outputs [, state_out], with `metadata`, atomically to `out`."""
     f = feature_size(scenario.sensors.count)
-    names = list(OUTPUTS[scenario.problem])
-    example = (torch.zeros(2, f), torch.zeros(2, dtype=torch.int64))
+    names = list(OUTPUTS[scenario.problem]) + (["state_out"] if state_width else [])
+    inputs = ["obs", "uav_index"] + (["state_in"] if state_width else [])
+    example: tuple[torch.Tensor, ...] = (torch.zeros(2, f), torch.zeros(2, dtype=torch.int64))
+    if state_width:
+        example = (*example, torch.zeros(2, state_width))
     buf = io.BytesIO()
     module = module.eval()
     with warnings.catch_warnings():
@@ -44,9 +51,9 @@ def write_onnx(
             example,
             buf,  # type: ignore[arg-type]  # a file object works (documented), the hint says path
             dynamo=False,
-            input_names=["obs", "uav_index"],
+            input_names=inputs,
             output_names=names,
-            dynamic_axes={n: {0: "n"} for n in ["obs", "uav_index", *names]},
+            dynamic_axes={n: {0: "n"} for n in [*inputs, *names]},
             opset_version=ONNX_OPSET,
         )
     model = onnx.load_from_string(buf.getvalue())
@@ -62,23 +69,35 @@ def write_onnx(
 
 
 class TorchGreedyPolicy:
-    """A greedy policy graph (obs, uav_index) -> logits, run in-process with torch: the same
-    decisions as its exported file under OnnxPolicy."""
+    """A greedy policy graph (obs, uav_index [, state]) -> logits [, state], run in-process
+    with torch: the same decisions as its exported file under OnnxPolicy (the recurrent state
+    carried from frame to frame, zeros after every reset, as OnnxPolicy does)."""
 
-    def __init__(self, module: torch.nn.Module, scenario: Scenario, name: str) -> None:
+    def __init__(
+        self, module: torch.nn.Module, scenario: Scenario, name: str, state_width: int = 0
+    ) -> None:
         self.module = module.eval()
         self.scenario = scenario
         self.problem = scenario.problem
         self.name = name
+        self.state_width = state_width
+        self._state: torch.Tensor | None = None
 
     def reset(self, seed: int | Sequence[int]) -> None:
-        return None
+        self._state = None
 
     def act(self, obs: Observation) -> Action:
         x = encode(obs, self.scenario).reshape(-1, feature_size(obs.n_sensors))
         idx = np.asarray(obs.uav_index, dtype=np.int64).reshape(-1)
+        args = [torch.from_numpy(x), torch.from_numpy(idx)]
+        if self.state_width:
+            if self._state is None or self._state.shape[0] != x.shape[0]:
+                self._state = torch.zeros(x.shape[0], self.state_width)
+            args.append(self._state)
         with torch.no_grad():
-            out = self.module(torch.from_numpy(x), torch.from_numpy(idx))
+            out = self.module(*args)
+        if self.state_width:
+            *out, self._state = out
         names = OUTPUTS[self.scenario.problem]
         return decode_outputs(
             self.scenario, {n: o.numpy() for n, o in zip(names, out, strict=True)}, obs.batch_shape

@@ -3,10 +3,12 @@
 RUN_DIR/
   config.json        algorithm, every config field, seed, episode budget, device asked for,
                      the resolved scenario and the hashes a resume is checked against
-  metrics.csv        one row per episode: cost and its parts, epsilon, loss, wall time
+  metrics.csv        one row per episode: cost and its parts (packet loss: fading and
+                     overflow; AoI: the episode's mean AoI), epsilon or entropy, loss, wall
+                     time
   learning_curve.png cost per episode
   checkpoints/       episode_NNNNNN.pt (networks, optimiser, counters, every RNG state) and
-                     replay_NNNNNN.pt (the replay memory, when under the size limit), each
+                     replay_NNNNNN.pt (a DQN's replay memory, when under the size limit), each
                      written atomically; loaded with torch.load(weights_only=True)
   policy.onnx        the final greedy policy (uasnet-policy/1)
 
@@ -31,7 +33,7 @@ import torch
 from tqdm import tqdm
 
 from policies.envs.vector import UasnetVectorEnv
-from policies.learners import dqn
+from policies.learners import dqn, mf_hppo
 from policies.learners.curves import plot_learning_curves
 from policies.learners.export import TorchGreedyPolicy, policy_metadata, write_onnx
 from scenarios.errors import UserError
@@ -42,9 +44,13 @@ from scenarios.schema import Problem, Scenario
 CHECKPOINT_FORMAT = "uasnet-checkpoint/1"
 CHECKPOINT_RE = re.compile(r"^episode_(\d{6,})\.pt$")
 METRIC_FIELDS = (
-    "episode", "episode_seed", "cost", "fading_loss", "overflow", "epsilon", "loss", "updates",
-    "env_steps", "wall_s",
+    "episode", "episode_seed", "cost", "fading_loss", "overflow", "aoi_mean_s", "epsilon",
+    "entropy", "loss", "updates", "env_steps", "wall_s",
 )  # fmt: skip
+COST_LABEL = {
+    Problem.PACKET_LOSS: "packet loss per episode",
+    Problem.AOI: "mean AoI per episode (s)",
+}
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,11 @@ class Algorithm:
     config_type: type
     preset: dict[str, Any]
     description: str
+    learner_type: Any = dqn.DqnLearner
+    """(scenario, config, seed, device) -> the learner (play_round, state_dict, ...)."""
+    greedy_type: Any = dqn.DqnGreedyModule
+    """learner -> the torch module `uasnet export` writes."""
+    config_docs: Any = dqn.config_docs
 
 
 ALGORITHMS: dict[str, Algorithm] = {
@@ -69,7 +80,25 @@ ALGORITHMS: dict[str, Algorithm] = {
         "drl_sa", Problem.PACKET_LOSS, dqn.DqnConfig, dqn.PRESETS["drl_sa"],
         "DRL-SA, the thesis' single-agent baseline (no visit records)",
     ),
+    **{
+        name: Algorithm(
+            name, Problem.AOI, mf_hppo.HppoConfig, mf_hppo.PRESETS[name], text,
+            mf_hppo.HppoLearner, mf_hppo.HppoGreedyModule, mf_hppo.config_docs,
+        )
+        for name, text in (
+            ("mf_hppo", "MF-HPPO, the best variant (LSTM, mean field, value normalisation)"),
+            ("mf_hppo_thesis", "MF-HPPO as in the thesis' table (K1 0.2, K2 3, mini batch 4)"),
+            ("mf_hppo_no_lstm", "MF-HPPO without the LSTM layer (thesis baseline)"),
+            ("ppo", "single-agent PPO: independent hybrid PPO per UAV, no mean field, no LSTM"),
+        )
+    },
 }  # fmt: skip
+
+
+ALGORITHMS_BY_LEARNER: dict[type, Any] = {
+    a.learner_type: a.greedy_type for a in ALGORITHMS.values()
+}
+"""The export module of each learner type."""
 
 
 def algorithm(name: str, scenario: Scenario | None = None) -> Algorithm:
@@ -270,15 +299,22 @@ def _read_metrics(run_dir: Path, upto: int) -> list[dict[str, Any]]:
 
 
 def make_learner(spec: RunSpec) -> Any:
-    return dqn.DqnLearner(spec.scenario, spec.config, spec.seed, spec.device)
+    algo = ALGORITHMS[spec.algo]
+    try:
+        return algo.learner_type(spec.scenario, spec.config, spec.seed, spec.device)
+    except ValueError as exc:
+        raise UserError(f"{spec.algo} on {spec.scenario.name}: {exc}") from None
 
 
 def greedy_module(learner: Any) -> torch.nn.Module:
-    return dqn.DqnGreedyModule(learner)
+    greedy: torch.nn.Module = ALGORITHMS_BY_LEARNER[type(learner)](learner)
+    return greedy
 
 
 def greedy_policy(learner: Any, name: str) -> TorchGreedyPolicy:
-    return TorchGreedyPolicy(greedy_module(learner), learner.scenario, name)
+    return TorchGreedyPolicy(
+        greedy_module(learner), learner.scenario, name, getattr(learner, "state_width", 0)
+    )
 
 
 def export_learner(learner: Any, spec: RunSpec, out: str | Path) -> Path:
@@ -287,7 +323,9 @@ def export_learner(learner: Any, spec: RunSpec, out: str | Path) -> Path:
         spec.scenario, spec.algo, frames, {"training_seed": str(spec.seed),
                                            "config_hash": spec.config_hash},
     )  # fmt: skip
-    return write_onnx(greedy_module(learner), spec.scenario, meta, out)
+    return write_onnx(
+        greedy_module(learner), spec.scenario, meta, out, getattr(learner, "state_width", 0)
+    )
 
 
 def read_run(run_dir: str | Path) -> RunSpec:
@@ -373,7 +411,7 @@ def train(
                 "scenario": scenario.model_dump(mode="json"),
                 "scenario_hash": scenario_hash(scenario),
                 "config_hash": spec.config_hash,
-                "config_docs": dqn.config_docs(),
+                "config_docs": algo.config_docs(),
                 "command": (
                     f"uasnet train {scenario_path} --algo {algo.name} --episodes {n} "
                     f"--seed {spec.seed}" + (f" --config {config_path}" if config_path else "")
@@ -430,17 +468,21 @@ def _run(spec: RunSpec, run_dir: Path, resume: bool, progress: bool) -> Path:
             if round_index % rounds_per_checkpoint == 0 or learner.episodes_done >= spec.episodes:
                 _write_checkpoint(run_dir, learner, spec, wall)
             rate = (learner.env_steps - steps_before) * cfg.num_envs * agents / max(elapsed, 1e-9)
-            bar.set_postfix(
-                cost=f"{sum(r['cost'] for r in new) / len(new):.1f}",
-                eps=f"{new[0]['epsilon']:.2f}",
-                steps_s=f"{rate:.0f}",
+            explore = (
+                {"eps": f"{new[0]['epsilon']:.2f}"}
+                if "epsilon" in new[0]
+                else {"entropy": f"{new[0]['entropy']:.2f}"}
             )
+            bar.set_postfix(
+                cost=f"{sum(r['cost'] for r in new) / len(new):.1f}", **explore,
+                steps_s=f"{rate:.0f}",
+            )  # fmt: skip
             bar.update(min(len(new), spec.episodes - bar.n))
     plot_learning_curves(
         {spec.algo: [float(r["cost"]) for r in rows]},
         run_dir / "learning_curve.png",
         f"{spec.algo} on {spec.scenario.name} (seed {spec.seed})",
-        "packet loss per episode",
+        COST_LABEL[spec.scenario.problem],
     )
     return export_learner(learner, spec, run_dir / "policy.onnx")
 

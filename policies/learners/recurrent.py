@@ -1,0 +1,104 @@
+"""The actor-critic network of MF-HPPO (thesis ch. 4) for I agents, with the weights of each
+agent stacked along a leading agent dimension (or one copy shared with a one-hot agent id),
+as policies.learners.networks does for the Q networks.
+
+Per agent: features -> Linear(hidden) ReLU -> [LSTM(lstm_size)] -> three heads, each
+Linear(hidden) ReLU -> out: the sensor logits (J + 1, "nobody" last), the mean of the
+velocity (2, tanh) and the value (1). The LSTM is written out with matmuls (gates i, f, g, o
+as torch.nn.LSTM orders them), so the same graph runs stacked over agents and exports to
+ONNX as plain operators.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from policies.learners.networks import AgentMLPs, stacked_uniform
+
+
+class AgentLSTM(nn.Module):
+    """One LSTM cell per agent: (A, N, in), state (A, N, H) x 2 -> new state."""
+
+    def __init__(
+        self,
+        n_agents: int,
+        in_features: int,
+        size: int,
+        shared: bool,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        self.size = size
+        self.shared = shared
+        copies = 1 if shared else n_agents
+        fan_in = size  # torch.nn.LSTM's init: uniform in +-1/sqrt(hidden size)
+        self.w = stacked_uniform(copies, fan_in, (in_features + size, 4 * size), generator)
+        self.b = stacked_uniform(copies, fan_in, (4 * size,), generator)
+        with torch.no_grad():  # forget gate bias 1: remember by default at the start
+            self.b[:, size : 2 * size] += 1.0
+
+    def forward(
+        self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        z = torch.matmul(torch.cat([x, h], dim=-1), self.w) + self.b[:, None, :]
+        i, f, g, o = torch.split(z, self.size, dim=-1)
+        c_new = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+        h_new = torch.sigmoid(o) * torch.tanh(c_new)
+        return h_new, c_new
+
+
+class HybridActorCritic(nn.Module):
+    """(A, N, F) features [+ LSTM state] -> sensor logits (A, N, J + 1), velocity mean
+    (A, N, 2) in [-1, 1], value (A, N) [+ new state]."""
+
+    def __init__(
+        self,
+        n_agents: int,
+        in_features: int,
+        n_choices: int,
+        hidden: int,
+        lstm_size: int,
+        shared: bool,
+        batching: str,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        self.n_agents = n_agents
+        self.lstm_size = lstm_size
+        self.encoder = AgentMLPs(n_agents, in_features, (), hidden, shared, batching, generator)
+        self.lstm = AgentLSTM(n_agents, hidden, lstm_size, shared, generator) if lstm_size else None
+        body = lstm_size or hidden
+
+        def head(out: int) -> AgentMLPs:
+            return AgentMLPs(n_agents, body, (hidden,), out, shared, batching, generator)
+
+        self.sensor_head = head(n_choices)
+        self.velocity_head = head(2)
+        self.value_head = head(1)
+
+    def set_batching(self, batching: str) -> None:
+        for m in (self.encoder, self.sensor_head, self.velocity_head, self.value_head):
+            m.batching = batching
+
+    def body(
+        self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor] | None]:
+        z = torch.relu(self.encoder(x))
+        if self.lstm is None or state is None:
+            return z, None
+        h, c = self.lstm(z, *state)
+        return h, (h, c)
+
+    def heads(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        return (
+            self.sensor_head(z),
+            torch.tanh(self.velocity_head(z)),
+            self.value_head(z)[..., 0],
+        )
+
+    def zero_state(self, n: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor] | None:
+        if self.lstm is None:
+            return None
+        zeros = torch.zeros(self.n_agents, n, self.lstm_size, device=device)
+        return zeros, zeros.clone()
