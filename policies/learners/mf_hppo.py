@@ -76,6 +76,11 @@ class HppoConfig:
         "One network for all UAVs with a one-hot UAV id in its input (off: one per UAV)."
     )
     batching: str = doc("'vmap' (torch.vmap over stacked weights) or 'loop' over the UAVs.")
+    per_sensor_actor: bool = doc(
+        "Score each sensor with one network shared by the sensors (its feature block, the "
+        "UAV's own features and the body's output; policies.learners.networks.SensorQNets), "
+        "off: one fully connected head with J + 1 outputs (thesis)."
+    )
     hidden: int = doc("Width of the hidden layers (ReLU), thesis 256.", default=256)
     lstm_size: int = doc("Width of the LSTM layer's state.", default=256)
     learning_rate: float = doc("Adam step size (actors and critic), thesis 3e-4.", default=3e-4)
@@ -85,8 +90,9 @@ class HppoConfig:
     epochs: int = doc("Passes over each rollout.", default=8)
     sequence_length: int = doc(
         "Frames per training sequence (chunks of one (world, UAV) rollout, each re-run from "
-        "the LSTM state stored at its first frame); the episode's frames at most.",
-        default=40,
+        "the LSTM state stored at its first frame), a divisor of the episode's frames; 0: the "
+        "whole episode.",
+        default=0,
     )
     minibatches: int = doc("Minibatches per epoch (of the num_envs x chunks sequences).", default=4)
     value_coef: float = doc("K1, the weight of the critic loss in L^total.", default=0.5)
@@ -111,7 +117,7 @@ class HppoConfig:
             (0 <= self.gae_lambda <= 1, "gae_lambda must be in [0, 1]"),
             (0 < self.clip < 1, "clip must be in (0, 1)"),
             (1 <= self.epochs <= 100, "epochs must be in 1..100"),
-            (1 <= self.sequence_length <= 10_000, "sequence_length must be in 1..10000"),
+            (0 <= self.sequence_length <= 10_000, "sequence_length must be in 0..10000"),
             (1 <= self.minibatches <= 10_000, "minibatches must be in 1..10000"),
             (0 <= self.value_coef <= 100, "value_coef must be in [0, 100]"),
             (0 <= self.entropy_coef <= 100, "entropy_coef must be in [0, 100]"),
@@ -125,27 +131,20 @@ class HppoConfig:
                 raise ValueError(why)
 
 
+_IMPROVED: dict[str, Any] = dict(
+    per_sensor_actor=True, lstm=True, mean_field=True, value_norm=True, joint_ratio=True,
+    share_parameters=False, batching="vmap", epochs=8, sequence_length=0, minibatches=4,
+    value_coef=0.5, entropy_coef=0.01, num_envs=8,
+)  # fmt: skip
 PRESETS: dict[str, dict[str, Any]] = {
-    "mf_hppo": dict(
-        lstm=True, mean_field=True, value_norm=True, joint_ratio=True, share_parameters=False,
-        batching="vmap", epochs=8, sequence_length=40, minibatches=4, value_coef=0.5,
-        entropy_coef=0.01, num_envs=8,
-    ),
+    "mf_hppo": _IMPROVED,
     "mf_hppo_thesis": dict(
-        lstm=True, mean_field=True, value_norm=False, joint_ratio=True, share_parameters=False,
-        batching="loop", epochs=8, sequence_length=4, minibatches=10, value_coef=0.2,
-        entropy_coef=3.0, num_envs=1, max_grad_norm=0.0,
+        per_sensor_actor=False, lstm=True, mean_field=True, value_norm=False, joint_ratio=True,
+        share_parameters=False, batching="loop", epochs=8, sequence_length=4, minibatches=10,
+        value_coef=0.2, entropy_coef=3.0, num_envs=1, max_grad_norm=0.0,
     ),
-    "mf_hppo_no_lstm": dict(
-        lstm=False, mean_field=True, value_norm=True, joint_ratio=True, share_parameters=False,
-        batching="vmap", epochs=8, sequence_length=40, minibatches=4, value_coef=0.5,
-        entropy_coef=0.01, num_envs=8,
-    ),
-    "ppo": dict(
-        lstm=False, mean_field=False, value_norm=True, joint_ratio=True, share_parameters=False,
-        batching="vmap", epochs=8, sequence_length=40, minibatches=4, value_coef=0.5,
-        entropy_coef=0.01, num_envs=8,
-    ),
+    "mf_hppo_no_lstm": {**_IMPROVED, "lstm": False},
+    "ppo": {**_IMPROVED, "lstm": False, "mean_field": False},
 }  # fmt: skip
 """The named algorithms of this file: HppoConfig field values."""
 
@@ -216,11 +215,8 @@ class HppoLearner:
     def __init__(self, scenario: Scenario, config: HppoConfig, seed: int, device: str) -> None:
         if scenario.problem is not Problem.AOI:
             raise ValueError("the MF-HPPO learners solve the AoI problem")
-        if config.sequence_length > scenario.frames:
-            raise ValueError(
-                f"sequence_length {config.sequence_length} is longer than the scenario's "
-                f"{scenario.frames}-frame episodes"
-            )
+        self.check_fits(scenario, config)
+        self.sequence_length = config.sequence_length or scenario.frames
         self.scenario = scenario
         self.config = config
         self.device = torch.device(device)
@@ -237,6 +233,7 @@ class HppoLearner:
             config.share_parameters,
             config.batching,
             generator,
+            config.per_sensor_actor,
         ).to(self.device)
         copies = 1 if config.share_parameters else self.n_agents
         self.log_std = torch.nn.Parameter(
@@ -255,6 +252,15 @@ class HppoLearner:
         self.episodes_done = 0
         self.env_steps = 0
         self.updates = 0
+
+    @staticmethod
+    def check_fits(scenario: Scenario, config: HppoConfig) -> None:
+        """ValueError if `config` cannot train on `scenario`."""
+        if config.sequence_length and scenario.frames % config.sequence_length:
+            raise ValueError(
+                f"sequence_length {config.sequence_length} does not divide the scenario's "
+                f"{scenario.frames}-frame episodes (0: the whole episode)"
+            )
 
     @property
     def state_width(self) -> int:
@@ -304,7 +310,7 @@ class HppoLearner:
                     steps["h"].append(state[0])
                     steps["c"].append(state[1])
                 z, state = self.net.body(x, state)
-                logits, mean, value = self.net.heads(z)
+                logits, mean, value = self.net.heads(z, x)
                 logits = self._masked(logits, mask)
                 sensor, velocity = self.sample(logits, mean)
                 logp_d, logp_c, _, _ = hybrid_log_prob(
@@ -380,7 +386,7 @@ class HppoLearner:
     ) -> dict[str, torch.Tensor]:
         """Re-run the network over the chunks (world[k], frames start[k] ..) of every agent,
         the LSTM from the state stored at each chunk's first frame: (L, A, K) values."""
-        length = self.config.sequence_length
+        length = self.sequence_length
         frames = start[None, :] + torch.arange(length, device=self.device)[:, None]  # (L, K)
 
         def take(x: torch.Tensor) -> torch.Tensor:  # (T, A, B, ...) -> (L, A, K, ...)
@@ -396,7 +402,7 @@ class HppoLearner:
         out: dict[str, list[torch.Tensor]] = {"logits": [], "mean": [], "value": []}
         for t in range(length):
             z, state = self.net.body(obs[t], state)
-            logits, mean, value = self.net.heads(z)
+            logits, mean, value = self.net.heads(z, obs[t])
             out["logits"].append(logits)
             out["mean"].append(mean)
             out["value"].append(value)
@@ -420,9 +426,9 @@ class HppoLearner:
         cfg = self.config
         adv_all, ret_all = self.advantages(roll)
         t_len, _, b = roll.value.shape
-        per_world = t_len // cfg.sequence_length
+        per_world = t_len // self.sequence_length
         worlds = np.repeat(np.arange(b), per_world)
-        starts = np.tile(np.arange(per_world) * cfg.sequence_length, b)
+        starts = np.tile(np.arange(per_world) * self.sequence_length, b)
         n_chunks = worlds.size
         losses, entropies = [], []
         for _ in range(cfg.epochs):
@@ -527,7 +533,7 @@ class HppoGreedyModule(torch.nn.Module):
             state = (h.unsqueeze(0).expand(self.n_agents, -1, -1),
                      c.unsqueeze(0).expand(self.n_agents, -1, -1))  # fmt: skip
         z, new_state = self.net.body(x, state)
-        logits, mean, _ = self.net.heads(z)
+        logits, mean, _ = self.net.heads(z, x)
         logits = (own * logits).sum(dim=0)
         mean = (own * mean).sum(dim=0)
         in_range = obs[:, OWN_FEATURES : OWN_FEATURES + self.n_sensors]

@@ -4,7 +4,10 @@ as policies.learners.networks does for the Q networks.
 
 Per agent: features -> Linear(hidden) ReLU -> [LSTM(lstm_size)] -> three heads, each
 Linear(hidden) ReLU -> out: the sensor logits (J + 1, "nobody" last), the mean of the
-velocity (2, tanh) and the value (1). The LSTM is written out with matmuls (gates i, f, g, o
+velocity (2, tanh) and the value (1). With `per_sensor_actor` the sensor logits come instead
+from one scorer shared by all sensors (policies.learners.networks.SensorQNets, a DeepSets
+layer over the sensors' uasnet-obs/1 blocks) fed with the body's output and the UAV's own
+features, as MADRL-SA's Q networks are built. The LSTM is written out with matmuls (gates i, f, g, o
 as torch.nn.LSTM orders them), so the same graph runs stacked over agents and exports to
 ONNX as plain operators.
 """
@@ -14,7 +17,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from policies.learners.networks import AgentMLPs, stacked_uniform
+from policies.learners.networks import AgentMLPs, SensorQNets, stacked_uniform
+from policies.runtime.features import OWN_FEATURES, PER_SENSOR_FEATURES
 
 
 class AgentLSTM(nn.Module):
@@ -62,6 +66,7 @@ class HybridActorCritic(nn.Module):
         shared: bool,
         batching: str,
         generator: torch.Generator | None = None,
+        per_sensor_actor: bool = False,
     ) -> None:
         super().__init__()
         self.n_agents = n_agents
@@ -73,13 +78,22 @@ class HybridActorCritic(nn.Module):
         def head(out: int) -> AgentMLPs:
             return AgentMLPs(n_agents, body, (hidden,), out, shared, batching, generator)
 
-        self.sensor_head = head(n_choices)
+        self.sensor_head: nn.Module = (
+            SensorQNets(
+                n_agents, body + OWN_FEATURES, PER_SENSOR_FEATURES, n_choices - 1,
+                (hidden, hidden), 1, shared, generator,
+            )
+            if per_sensor_actor
+            else head(n_choices)
+        )  # fmt: skip
+        self.per_sensor_actor = per_sensor_actor
         self.velocity_head = head(2)
         self.value_head = head(1)
 
     def set_batching(self, batching: str) -> None:
         for m in (self.encoder, self.sensor_head, self.velocity_head, self.value_head):
-            m.batching = batching
+            if isinstance(m, AgentMLPs):
+                m.batching = batching
 
     def body(
         self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None
@@ -90,9 +104,13 @@ class HybridActorCritic(nn.Module):
         h, c = self.lstm(z, *state)
         return h, (h, c)
 
-    def heads(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def heads(
+        self, z: torch.Tensor, x: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Sensor logits, velocity mean and value from the body's output z and the features x."""
+        sensor_in = torch.cat([z, x], dim=-1) if self.per_sensor_actor else z
         return (
-            self.sensor_head(z),
+            self.sensor_head(sensor_in),
             torch.tanh(self.velocity_head(z)),
             self.value_head(z)[..., 0],
         )

@@ -397,6 +397,12 @@ def train(
         algo = algorithm(algo_name, scenario)
         overrides = read_config_file(config_path) if config_path else {}
         cfg = make_config(algo, overrides, config_path or algo.name)
+        check = getattr(algo.learner_type, "check_fits", None)
+        if check is not None:
+            try:
+                check(scenario, cfg)
+            except ValueError as exc:
+                raise UserError(f"{config_path or algo.name}: {exc}") from None
         n = episodes if episodes is not None else 200
         if not 1 <= n <= 1_000_000:
             raise UserError(f"--episodes must be in 1..1000000, got {n}")

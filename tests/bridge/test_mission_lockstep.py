@@ -217,3 +217,30 @@ def test_sigterm_stops_a_lockstep_mission_and_keeps_partial_results(tmp_path: Pa
     m = json.loads((out / "metrics.json").read_text())
     assert m["mission"]["interrupted"] is True and m["mission"]["lockstep"] is True
     assert 3 <= m["mission"]["frames_recorded"] < 60
+
+
+def test_lockstep_mission_flies_a_recurrent_mf_hppo_file_as_eval_does(tmp_path: Path) -> None:
+    """An MF-HPPO policy (LSTM state as explicit ONNX inputs and outputs) trained by `uasnet
+    train` and written by `uasnet export`: each companion's OnnxPolicy carries its UAV's
+    state from frame to frame, and the mission's per-frame AoI and tracks are eval's."""
+    from tests.bridge.test_mission_stochastic import short_mission_scenario
+    from tests.learn.test_mf_hppo import write_hppo_config
+    from uasnet.cli import main
+
+    scen = short_mission_scenario(tmp_path, "aoi")
+    run_dir = tmp_path / "run"
+    cfg = write_hppo_config(tmp_path, sequence_length=4)
+    assert main(["train", str(scen), "--algo", "mf_hppo", "--episodes", "2", "--seed", "2",
+                 "--config", str(cfg), "--out", str(run_dir), "--device", "cpu",
+                 "--quiet"]) == 0  # fmt: skip
+    policy = tmp_path / "mf_hppo.onnx"
+    assert main(["export", str(run_dir), "--out", str(policy)]) == 0
+    out = tmp_path / "out"
+    run = run_mission(scen, out, "--policy", str(policy), "--seed", "3")
+    assert run.returncode == 0, run.stdout + run.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["mission"]["lockstep"] is True and m["mission"]["failed_companions"] == []
+    assert_mission_equals_eval(scen, out, str(policy), 3)
+    records = read_records(out / "records.jsonl")
+    sensors = np.concatenate([np.ravel(r.action.sensor) for r in records])
+    assert np.unique(sensors).size > 1  # it chose among sensors

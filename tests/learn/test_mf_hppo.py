@@ -115,7 +115,7 @@ def test_the_recurrent_minibatch_reproduces_the_rollouts_log_probs(
 def test_an_episode_end_is_a_sequence_boundary(tmp_path: Path) -> None:
     """A rollout is one episode per world and starts from a zero LSTM state."""
     sc = load_scenario(aoi_copy(tmp_path, 10))
-    cfg = runs.make_config(runs.algorithm("mf_hppo"), {**TINY_HPPO, "sequence_length": 10}, "t")
+    cfg = runs.make_config(runs.algorithm("mf_hppo"), {**TINY_HPPO, "sequence_length": 0}, "t")
     learner = HppoLearner(sc, cfg, seed=1, device="cpu")
     env = UasnetVectorEnv(sc, num_envs=2, seed=1)
     first, _, _ = learner.collect(env)
@@ -181,3 +181,16 @@ def test_the_exported_file_flies_an_episode_as_torch_does(tmp_path: Path, algo: 
     assert len(np.unique(sensors)) > 3
     v_max = sc.fleet.limits.v_max_m_s
     assert np.all(np.hypot(*np.moveaxis(a.velocity_ne_m_s, -1, 0)) <= v_max + 1e-6)
+
+
+def test_a_sequence_length_that_does_not_divide_the_episode_is_one_clear_error(
+    tmp_path: Path,
+) -> None:
+    from uasnet.cli import main
+
+    scen = aoi_copy(tmp_path, 12)
+    cfg = write_hppo_config(tmp_path, sequence_length=5)
+    code = main(["train", str(scen), "--algo", "mf_hppo", "--config", str(cfg), "--out",
+                 str(tmp_path / "run"), "--quiet"])  # fmt: skip
+    assert code == 2
+    assert not (tmp_path / "run" / "config.json").exists()  # nothing to resume or clear

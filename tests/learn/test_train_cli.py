@@ -53,7 +53,7 @@ def test_a_run_folder_holds_config_metrics_curve_checkpoints_and_policy(
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--algo", "ppo"], "unknown algorithm 'ppo'"),
+        (["--algo", "a2c"], "unknown algorithm 'a2c'"),
         (["--algo", "madrl_sa", "--episodes", "0"], "--episodes must be in 1..1000000"),
         (["--algo", "madrl_sa", "--device", "tpu"], "--device must be auto, cpu or cuda"),
     ],
