@@ -2,16 +2,20 @@
 (one UAV's decision in one frame = one agent-step):
 
 - env_alone: the VectorEnv (num_envs worlds) under uniformly random actions;
-- acting: the same with the learner choosing (epsilon-greedy through its Q networks);
+- acting: the same with the learner choosing (epsilon-greedy through its Q networks, or
+  MF-HPPO's sampling through its actor, rollout stored but no update);
 - training: full training rounds (acting, storing, updating);
-- projected_1000_episodes_min: the wall time of 1,000 episodes of the scenario at the
-  training rate, per training seed (on madrl_sa_paper: the thesis' budget).
+- projected_thesis_budget_min: the wall time of the thesis' episode budget (1,000 episodes
+  for the packet-loss problem, 3,000 for AoI) on the scenario at the training rate, per
+  training seed.
 
-Target: the thesis budget in at most 30 minutes on the 2-core CPU, with training at least
-1/4 of the env-alone rate.
+Targets: the thesis budget in at most 30 minutes on the 2-core CPU (madrl_sa: 1,000
+episodes of madrl_sa_paper; mf_hppo: 3,000 episodes of mfhppo_paper), with training at
+least 1/4 of the env-alone rate.
 
     python benchmarks/train_throughput.py [--scenario madrl_sa_paper] [--algo madrl_sa]
         [--episodes 16] [--out out.json]
+    python benchmarks/train_throughput.py --scenario mfhppo_paper --algo mf_hppo
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from policies.envs.vector import UasnetVectorEnv  # noqa: E402
 from policies.learners import runs  # noqa: E402
 from scenarios import load_scenario  # noqa: E402
 
-THESIS_EPISODES = 1_000
+THESIS_EPISODES = {"packet_loss": 1_000, "aoi": 3_000}
 
 
 def main() -> None:
@@ -59,10 +63,13 @@ def main() -> None:
 
     spec = runs.RunSpec(algo.name, cfg, 0, max(args.episodes, b), "cpu", sc)
     learner = runs.make_learner(spec)
-    obs, info = env.reset(seed=1)
     t0 = time.perf_counter()
-    for _ in range(frames):
-        obs, _, _, _, info = env.step(learner.act(obs, info["sensor_mask"], 0.05))
+    if hasattr(learner, "collect"):  # on-policy: one rollout, no update
+        learner.collect(env)
+    else:
+        obs, info = env.reset(seed=1)
+        for _ in range(frames):
+            obs, _, _, _, info = env.step(learner.act(obs, info["sensor_mask"], 0.05))
     act_rate = frames * b * agents / (time.perf_counter() - t0)
 
     # full training: rounds fill the memory past learning_starts, then timed rounds
@@ -78,7 +85,8 @@ def main() -> None:
         learner.play_round(env, spec.episodes)
     seconds = time.perf_counter() - t0
     train_rate = (learner.env_steps - steps0) * b * agents / seconds
-    thesis_steps = THESIS_EPISODES * frames * agents
+    thesis_episodes = THESIS_EPISODES[sc.problem.value]
+    thesis_steps = thesis_episodes * frames * agents
     emit(
         {
             "benchmark": "train_throughput",
@@ -95,7 +103,8 @@ def main() -> None:
             "training_over_env_alone": round(train_rate / env_rate, 3),
             "updates_per_s": round((learner.updates - updates0) / seconds, 1),
             "timed_episodes": rounds * b,
-            "projected_1000_episodes_min": round(thesis_steps / train_rate / 60, 1),
+            "thesis_episodes": thesis_episodes,
+            "projected_thesis_budget_min": round(thesis_steps / train_rate / 60, 1),
             "targets": {"thesis_budget_min": 30, "training_over_env_alone": 0.25},
             "environment": environment(),
         },

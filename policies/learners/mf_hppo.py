@@ -82,6 +82,7 @@ class HppoConfig:
         "off: one fully connected head with J + 1 outputs (thesis)."
     )
     hidden: int = doc("Width of the hidden layers (ReLU), thesis 256.", default=256)
+    sensor_hidden: int = doc("Width of the per-sensor actor's two hidden layers.", default=64)
     lstm_size: int = doc("Width of the LSTM layer's state.", default=256)
     learning_rate: float = doc("Adam step size (actors and critic), thesis 3e-4.", default=3e-4)
     gamma: float = doc("Discount factor.", default=0.99)
@@ -111,6 +112,7 @@ class HppoConfig:
         checks = [
             (self.batching in ("vmap", "loop"), "batching must be 'vmap' or 'loop'"),
             (1 <= self.hidden <= 4096, "hidden must be in 1..4096"),
+            (1 <= self.sensor_hidden <= 4096, "sensor_hidden must be in 1..4096"),
             (1 <= self.lstm_size <= 4096, "lstm_size must be in 1..4096"),
             (0 < self.learning_rate <= 1, "learning_rate must be in (0, 1]"),
             (0 <= self.gamma <= 1, "gamma must be in [0, 1]"),
@@ -233,7 +235,7 @@ class HppoLearner:
             config.share_parameters,
             config.batching,
             generator,
-            config.per_sensor_actor,
+            config.sensor_hidden if config.per_sensor_actor else 0,
         ).to(self.device)
         copies = 1 if config.share_parameters else self.n_agents
         self.log_std = torch.nn.Parameter(
@@ -398,16 +400,10 @@ class HppoLearner:
                 roll.h[start, :, world].transpose(0, 1),
                 roll.c[start, :, world].transpose(0, 1),
             )
-        obs = take(roll.obs)
-        out: dict[str, list[torch.Tensor]] = {"logits": [], "mean": [], "value": []}
-        for t in range(length):
-            z, state = self.net.body(obs[t], state)
-            logits, mean, value = self.net.heads(z, obs[t])
-            out["logits"].append(logits)
-            out["mean"].append(mean)
-            out["value"].append(value)
-        logits = self._masked(torch.stack(out["logits"]), take(roll.mask))
-        mean = torch.stack(out["mean"])
+        logits, mean, value = (
+            v.movedim(1, 0) for v in self.net.unroll(take(roll.obs).movedim(0, 1), state)
+        )
+        logits = self._masked(logits, take(roll.mask))
         log_std = self.log_std[None, :, None, :].expand(length, mean.shape[1], 1, 2)
         logp_d, logp_c, ent_d, ent_c = hybrid_log_prob(
             logits, mean, log_std, take(roll.sensor), take(roll.velocity)
@@ -416,7 +412,7 @@ class HppoLearner:
             "logp_d": logp_d,
             "logp_c": logp_c,
             "entropy": ent_d + ent_c,
-            "value": torch.stack(out["value"]),
+            "value": value,
             "old_d": take(roll.logp_d),
             "old_c": take(roll.logp_c),
             "frames": frames,
@@ -443,16 +439,17 @@ class HppoLearner:
                 if cfg.normalize_advantages and adv.numel() > 1:
                     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
                 if cfg.joint_ratio:
-                    ratio = (ev["logp_d"] + ev["logp_c"] - ev["old_d"] - ev["old_c"]).exp()
-                    surrogate = torch.min(
-                        ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv
-                    )
+                    ratios = [(ev["logp_d"] + ev["logp_c"] - ev["old_d"] - ev["old_c"]).exp()]
                 else:
-                    surrogate = sum(
-                        torch.min(r * adv, r.clamp(1 - cfg.clip, 1 + cfg.clip) * adv)
-                        for r in ((ev["logp_d"] - ev["old_d"]).exp(),
-                                  (ev["logp_c"] - ev["old_c"]).exp())
-                    )  # fmt: skip
+                    ratios = [
+                        (ev["logp_d"] - ev["old_d"]).exp(),
+                        (ev["logp_c"] - ev["old_c"]).exp(),
+                    ]
+                surrogate = torch.zeros_like(adv)
+                for r in ratios:
+                    surrogate = surrogate + torch.min(
+                        r * adv, r.clamp(1 - cfg.clip, 1 + cfg.clip) * adv
+                    )
                 value_loss = 0.5 * (ev["value"] - ret) ** 2
                 per = -surrogate + cfg.value_coef * value_loss - cfg.entropy_coef * ev["entropy"]
                 # each UAV's own mean loss (separate networks: the sum keeps them apart)

@@ -4,12 +4,12 @@ as policies.learners.networks does for the Q networks.
 
 Per agent: features -> Linear(hidden) ReLU -> [LSTM(lstm_size)] -> three heads, each
 Linear(hidden) ReLU -> out: the sensor logits (J + 1, "nobody" last), the mean of the
-velocity (2, tanh) and the value (1). With `per_sensor_actor` the sensor logits come instead
-from one scorer shared by all sensors (policies.learners.networks.SensorQNets, a DeepSets
-layer over the sensors' uasnet-obs/1 blocks) fed with the body's output and the UAV's own
-features, as MADRL-SA's Q networks are built. The LSTM is written out with matmuls (gates i, f, g, o
-as torch.nn.LSTM orders them), so the same graph runs stacked over agents and exports to
-ONNX as plain operators.
+velocity (2, tanh) and the value (1). With a `sensor_hidden` width the sensor logits come
+instead from one scorer shared by all sensors (policies.learners.networks.SensorQNets, a
+DeepSets layer over the sensors' uasnet-obs/1 blocks) fed with the body's output and the
+UAV's own features, as MADRL-SA's Q networks are built. The LSTM is written out with
+matmuls (gates i, f, g, o as torch.nn.LSTM orders them), so the same graph runs stacked
+over agents and exports to ONNX as plain operators.
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ class HybridActorCritic(nn.Module):
         shared: bool,
         batching: str,
         generator: torch.Generator | None = None,
-        per_sensor_actor: bool = False,
+        sensor_hidden: int = 0,
     ) -> None:
         super().__init__()
         self.n_agents = n_agents
@@ -81,12 +81,12 @@ class HybridActorCritic(nn.Module):
         self.sensor_head: nn.Module = (
             SensorQNets(
                 n_agents, body + OWN_FEATURES, PER_SENSOR_FEATURES, n_choices - 1,
-                (hidden, hidden), 1, shared, generator,
+                (sensor_hidden, sensor_hidden), 1, shared, generator,
             )
-            if per_sensor_actor
+            if sensor_hidden
             else head(n_choices)
         )  # fmt: skip
-        self.per_sensor_actor = per_sensor_actor
+        self.per_sensor_actor = bool(sensor_hidden)
         self.velocity_head = head(2)
         self.value_head = head(1)
 
@@ -113,6 +113,30 @@ class HybridActorCritic(nn.Module):
             self.sensor_head(sensor_in),
             torch.tanh(self.velocity_head(z)),
             self.value_head(z)[..., 0],
+        )
+
+    def unroll(
+        self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """A sequence (A, L, K, F) from `state` (A, K, H) x 2: the heads' outputs at every
+        frame, (A, L, K, ...). The layers that do not recur run on all L x K rows at once;
+        only the LSTM cell steps frame by frame."""
+        a, length, k, f = x.shape
+        rows = x.reshape(a, length * k, f)
+        z = torch.relu(self.encoder(rows))
+        if self.lstm is not None and state is not None:
+            z_seq = z.reshape(a, length, k, -1)
+            h, c = state
+            out = []
+            for t in range(length):
+                h, c = self.lstm(z_seq[:, t], h, c)
+                out.append(h)
+            z = torch.stack(out, dim=1).reshape(a, length * k, -1)
+        logits, mean, value = self.heads(z, rows)
+        return (
+            logits.reshape(a, length, k, -1),
+            mean.reshape(a, length, k, 2),
+            value.reshape(a, length, k),
         )
 
     def zero_state(self, n: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor] | None:

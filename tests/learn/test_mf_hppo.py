@@ -194,3 +194,22 @@ def test_a_sequence_length_that_does_not_divide_the_episode_is_one_clear_error(
                  str(tmp_path / "run"), "--quiet"])  # fmt: skip
     assert code == 2
     assert not (tmp_path / "run" / "config.json").exists()  # nothing to resume or clear
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [{"joint_ratio": False}, {"share_parameters": True}, {"batching": "loop"},
+     {"value_norm": False}, {"per_sensor_actor": False}, {"lstm": False},
+     {"mean_field": False}, {"sequence_length": 2, "minibatches": 3}],
+)  # fmt: skip
+def test_every_switch_trains(tmp_path: Path, changes: dict) -> None:
+    """One round under each switch: finite losses, and every parameter group moves."""
+    sc = load_scenario(aoi_copy(tmp_path, 10))
+    cfg = runs.make_config(runs.algorithm("mf_hppo"), {**TINY_HPPO, **changes}, "t")
+    learner = HppoLearner(sc, cfg, seed=3, device="cpu")
+    before = {k: v.clone() for k, v in learner.net.state_dict().items()}
+    rows = learner.play_round(UasnetVectorEnv(sc, num_envs=2, seed=3), 10)
+    assert all(math.isfinite(r["loss"]) and math.isfinite(r["entropy"]) for r in rows)
+    moved = [k for k, v in learner.net.state_dict().items() if not torch.equal(v, before[k])]
+    assert {k.split(".")[0] for k in moved} >= {"encoder", "sensor_head", "velocity_head",
+                                                  "value_head"}  # fmt: skip
