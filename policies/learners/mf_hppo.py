@@ -44,6 +44,7 @@ from policies.learners.dqn import doc
 from policies.learners.recurrent import HybridActorCritic
 from policies.runtime.features import OWN_FEATURES, feature_size
 from scenarios.schema import Problem, Scenario
+from sitl.model.world import OUTCOME_NAMES
 
 LEARNER_STREAM = 0x0A01_99F0
 """Second entropy word of the learner's numpy stream (action sampling, minibatch order)."""
@@ -51,6 +52,9 @@ MEAN_FIELD_OWN = (6, 7)
 """uasnet-obs/1 own features holding the mean-field velocity."""
 MEAN_FIELD_BLOCK = 9
 """Index of the mean-field sensor-share block among the per-sensor blocks."""
+AOI_BLOCK = 8
+"""Index of the AoI block (aoi_s / duration_s) among the per-sensor blocks."""
+SUCCESS = OUTCOME_NAMES.index("success")
 MASKED_LOGIT = -1e9
 """Logit of a sensor out of range (finite, so the exported logits stay finite)."""
 
@@ -60,6 +64,11 @@ class HppoConfig:
     """The MF-HPPO family's settings; every field is documented and can be set from
     `uasnet train --config FILE.yaml`."""
 
+    reward_signal: str = doc(
+        "What each UAV learns from: 'team' (-(the frame's mean AoI), the same for all, thesis) "
+        "or 'own' (the age, divided by J, of the update it delivered this frame: what its own "
+        "collection took off the mean AoI; a sensor two UAVs collect counts for the first)."
+    )
     lstm: bool = doc("An LSTM layer between the hidden layer and the heads (off: no_lstm).")
     mean_field: bool = doc(
         "Feed the mean field o_i (the other UAVs' mean velocity command, the share of them per "
@@ -110,6 +119,7 @@ class HppoConfig:
 
     def __post_init__(self) -> None:
         checks = [
+            (self.reward_signal in ("team", "own"), "reward_signal must be 'team' or 'own'"),
             (self.batching in ("vmap", "loop"), "batching must be 'vmap' or 'loop'"),
             (1 <= self.hidden <= 4096, "hidden must be in 1..4096"),
             (1 <= self.sensor_hidden <= 4096, "sensor_hidden must be in 1..4096"),
@@ -134,16 +144,18 @@ class HppoConfig:
 
 
 _IMPROVED: dict[str, Any] = dict(
-    per_sensor_actor=True, lstm=True, mean_field=True, value_norm=True, joint_ratio=True,
-    share_parameters=False, batching="vmap", epochs=8, sequence_length=0, minibatches=4,
-    value_coef=0.5, entropy_coef=0.01, num_envs=8,
+    reward_signal="team", per_sensor_actor=True, lstm=True, mean_field=True,
+    value_norm=True, joint_ratio=True, share_parameters=False, batching="vmap",
+    epochs=8, sequence_length=0, minibatches=4, value_coef=0.5, entropy_coef=0.01,
+    num_envs=8,
 )  # fmt: skip
 PRESETS: dict[str, dict[str, Any]] = {
     "mf_hppo": _IMPROVED,
     "mf_hppo_thesis": dict(
-        per_sensor_actor=False, lstm=True, mean_field=True, value_norm=False, joint_ratio=True,
-        share_parameters=False, batching="loop", epochs=8, sequence_length=4, minibatches=10,
-        value_coef=0.2, entropy_coef=3.0, num_envs=1, max_grad_norm=0.0,
+        reward_signal="team", per_sensor_actor=False, lstm=True, mean_field=True,
+        value_norm=False, joint_ratio=True, share_parameters=False, batching="loop",
+        epochs=8, sequence_length=4, minibatches=10, value_coef=0.2, entropy_coef=3.0,
+        num_envs=1, max_grad_norm=0.0,
     ),
     "mf_hppo_no_lstm": {**_IMPROVED, "lstm": False},
     "ppo": {**_IMPROVED, "lstm": False, "mean_field": False},
@@ -205,6 +217,7 @@ class Rollout:
     logp_c: torch.Tensor
     value: torch.Tensor
     reward: NDArray[np.float64]
+    """(T, A, B) what each UAV learns from (reward_signal)"""
     h: torch.Tensor | None
     c: torch.Tensor | None
 
@@ -300,7 +313,7 @@ class HppoLearner:
         state = self.net.zero_state(b, self.device)
         names = ("obs", "mask", "sensor", "velocity", "logp_d", "logp_c", "value", "h", "c")
         steps: dict[str, list[torch.Tensor]] = {k: [] for k in names}
-        rewards = np.zeros((t_len, b))
+        rewards = np.zeros((t_len, self.n_agents, b))
         aoi = np.zeros(b)
         with torch.no_grad():
             for t in range(t_len):
@@ -326,8 +339,9 @@ class HppoLearner:
                     "sensor": np.swapaxes(sensor.cpu().numpy(), 0, 1).astype(np.int64),
                     "velocity": np.swapaxes(velocity.cpu().numpy(), 0, 1).astype(np.float32),
                 }
+                aoi_before = self._aoi_s(obs)
                 obs, reward, _, _, info = env.step(action)
-                rewards[t] = reward
+                rewards[t] = self.agent_rewards(reward, aoi_before, action["sensor"], info)
                 aoi += info["aoi_mean_s"]
                 self.env_steps += 1
         roll = Rollout(
@@ -337,6 +351,34 @@ class HppoLearner:
             c=torch.stack(steps["c"]) if steps["c"] else None,
         )
         return roll, aoi / t_len, info
+
+    def _aoi_s(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        """(B, J) the AoI of each sensor as UAV 0's features hold it (every UAV's agree)."""
+        start = OWN_FEATURES + AOI_BLOCK * self.n_sensors
+        block = obs[:, 0, start : start + self.n_sensors].astype(np.float64)
+        return block * float(self.scenario.time.duration_s)
+
+    def agent_rewards(
+        self,
+        reward: NDArray[np.float64],
+        aoi_before: NDArray[np.float64],
+        sensor: NDArray[np.int64],
+        info: dict[str, Any],
+    ) -> NDArray[np.float64]:
+        """(A, B) each UAV's reward for this frame (reward_signal)."""
+        b = reward.shape[0]
+        if self.config.reward_signal == "team":
+            return np.broadcast_to(reward[None, :], (self.n_agents, b))
+        gained = np.zeros((self.n_agents, b))
+        success = info["outcome"] == SUCCESS
+        for w in range(b):
+            seen: set[int] = set()
+            for i in range(self.n_agents):
+                j = int(sensor[w, i])
+                if success[w, i] and j < self.n_sensors and j not in seen:
+                    seen.add(j)
+                    gained[i, w] = aoi_before[w, j] / self.n_sensors
+        return gained
 
     def play_round(self, env: UasnetVectorEnv, total_episodes: int) -> list[dict[str, float]]:
         """num_envs episodes at once, then the PPO update; one metrics row per episode."""
@@ -368,7 +410,7 @@ class HppoLearner:
         if cfg.value_norm:
             values = values * scale.sd + scale.mean
         t_len = values.shape[0]
-        reward = np.broadcast_to(roll.reward[:, None, :], values.shape)
+        reward = roll.reward
         adv = np.zeros_like(values)
         last = np.zeros(values.shape[1:])
         for t in reversed(range(t_len)):

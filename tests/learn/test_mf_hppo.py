@@ -200,7 +200,8 @@ def test_a_sequence_length_that_does_not_divide_the_episode_is_one_clear_error(
     "changes",
     [{"joint_ratio": False}, {"share_parameters": True}, {"batching": "loop"},
      {"value_norm": False}, {"per_sensor_actor": False}, {"lstm": False},
-     {"mean_field": False}, {"sequence_length": 2, "minibatches": 3}],
+     {"mean_field": False}, {"sequence_length": 2, "minibatches": 3},
+     {"reward_signal": "own"}],
 )  # fmt: skip
 def test_every_switch_trains(tmp_path: Path, changes: dict) -> None:
     """One round under each switch: finite losses, and every parameter group moves."""
@@ -213,3 +214,24 @@ def test_every_switch_trains(tmp_path: Path, changes: dict) -> None:
     moved = [k for k, v in learner.net.state_dict().items() if not torch.equal(v, before[k])]
     assert {k.split(".")[0] for k in moved} >= {"encoder", "sensor_head", "velocity_head",
                                                   "value_head"}  # fmt: skip
+
+
+def test_own_rewards_credit_the_first_uav_that_delivers_a_sensors_update(tmp_path: Path) -> None:
+    from sitl.model.world import OUTCOME_NAMES
+
+    sc = load_scenario(aoi_copy(tmp_path, 10))
+    cfg = runs.make_config(runs.algorithm("mf_hppo"), {**TINY_HPPO, "reward_signal": "own"}, "t")
+    learner = HppoLearner(sc, cfg, seed=0, device="cpu")
+    j = sc.sensors.count
+    aoi = np.arange(2 * j, dtype=float).reshape(2, j)
+    ok, faded = OUTCOME_NAMES.index("success"), OUTCOME_NAMES.index("faded")
+    sensor = np.array([[4, 4, j], [1, 2, 3]])  # world 0: two UAVs on sensor 4, one idle
+    outcome = np.array([[ok, ok, OUTCOME_NAMES.index("idle")], [ok, faded, ok]])
+    got = learner.agent_rewards(np.zeros(2), aoi, sensor, {"outcome": outcome})
+    expected = np.array([[aoi[0, 4], 0.0, 0.0], [aoi[1, 1], 0.0, aoi[1, 3]]]).T / j
+    np.testing.assert_allclose(got, expected)
+    team = HppoLearner(sc, runs.make_config(runs.algorithm("mf_hppo"), TINY_HPPO, "t"), 0, "cpu")
+    np.testing.assert_allclose(
+        team.agent_rewards(np.array([-3.0, -4.0]), aoi, sensor, {"outcome": outcome}),
+        [[-3.0, -4.0]] * 3,
+    )
