@@ -335,13 +335,14 @@ class HppoLearner:
                              ("velocity", velocity), ("logp_d", logp_d), ("logp_c", logp_c),
                              ("value", value)):  # fmt: skip
                     steps[k].append(v)
+                chosen = np.swapaxes(sensor.cpu().numpy(), 0, 1).astype(np.int64)
                 action = {
-                    "sensor": np.swapaxes(sensor.cpu().numpy(), 0, 1).astype(np.int64),
+                    "sensor": chosen,
                     "velocity": np.swapaxes(velocity.cpu().numpy(), 0, 1).astype(np.float32),
                 }
                 aoi_before = self._aoi_s(obs)
                 obs, reward, _, _, info = env.step(action)
-                rewards[t] = self.agent_rewards(reward, aoi_before, action["sensor"], info)
+                rewards[t] = self.agent_rewards(reward, aoi_before, chosen, info)
                 aoi += info["aoi_mean_s"]
                 self.env_steps += 1
         roll = Rollout(
