@@ -144,7 +144,7 @@ class HppoConfig:
 
 
 _IMPROVED: dict[str, Any] = dict(
-    reward_signal="team", per_sensor_actor=True, lstm=True, mean_field=True,
+    reward_signal="own", per_sensor_actor=True, lstm=True, mean_field=True,
     value_norm=True, joint_ratio=True, share_parameters=False, batching="vmap",
     epochs=8, sequence_length=0, minibatches=4, value_coef=0.5, entropy_coef=0.01,
     num_envs=8,
