@@ -39,3 +39,28 @@ def test_the_shipped_policy_beats_chsa_on_the_demo_over_16_episodes() -> None:
     learned = summarise(run_episodes(sc, str(SHIPPED), 16, EVAL_SEED, progress=False))
     chsa = summarise(run_episodes(sc, "chsa", 16, EVAL_SEED, progress=False))
     assert learned["packet_loss"]["total"] < chsa["packet_loss"]["total"], (learned, chsa)
+
+
+SHIPPED_MF_HPPO = ROOT / "policies" / "trained" / "mf_hppo_aoi_demo.onnx"
+
+
+def test_the_shipped_mf_hppo_policy_loads_for_aoi_demo_as_a_recurrent_policy() -> None:
+    sc = load_scenario(ROOT / "scenarios" / "aoi_demo.yaml")
+    policy = OnnxPolicy(SHIPPED_MF_HPPO, sc)
+    assert policy.recurrent and policy.state_width == 256
+    assert policy.meta["algorithm"] == "mf_hppo" and policy.meta["scenario"] == "aoi_demo"
+    assert policy.meta["features"] == FEATURES_VERSION
+    assert SHIPPED_MF_HPPO.stat().st_size < 5 * 2**20
+    readme = (SHIPPED_MF_HPPO.parent / "README.md").read_text()
+    command = re.search(r"uasnet train scenarios/aoi_demo.yaml --algo mf_hppo[^\n`]*", readme)
+    assert command, "the README names the command that trained it"
+    assert f"--seed {policy.meta['training_seed']}" in command.group(0)
+    config = re.search(r"--config (\S+)", command.group(0))
+    assert config and (ROOT / config.group(1)).is_file()
+
+
+def test_the_shipped_mf_hppo_policy_beats_rstd_on_aoi_demo_over_16_episodes() -> None:
+    sc = load_scenario(ROOT / "scenarios" / "aoi_demo.yaml")
+    learned = summarise(run_episodes(sc, str(SHIPPED_MF_HPPO), 16, EVAL_SEED, progress=False))
+    rstd = summarise(run_episodes(sc, "rstd", 16, EVAL_SEED, progress=False))
+    assert learned["aoi"]["mean_s"] < rstd["aoi"]["mean_s"], (learned["aoi"], rstd["aoi"])
