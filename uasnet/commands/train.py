@@ -9,7 +9,10 @@ import sys
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario YAML file (or a shipped name such as demo)")
     p.add_argument(
-        "--algo", required=True, help="madrl_sa, madrl_sa_thesis or drl_sa (packet-loss problem)"
+        "--algo",
+        required=True,
+        help="packet loss: madrl_sa, madrl_sa_thesis, drl_sa; "
+        "AoI: mf_hppo, mf_hppo_thesis, mf_hppo_no_lstm, ppo",
     )
     p.add_argument("--config", help="YAML file of config fields to change (policies.learners)")
     p.add_argument("--episodes", type=int, help="episode budget (default 200)")
