@@ -38,9 +38,10 @@ ABLATION = {
     "no_double": {"double_dqn": False},
     "one_step": {"n_step": 1},
     "shared_parameters": {"share_parameters": True},
-    "loop_not_vmap": {"batching": "loop"},
 }
-"""Each variant changes one switch of the default madrl_sa."""
+"""Each variant changes one switch of the default madrl_sa. (`batching` is not among them:
+the per-sensor network is batched over the UAVs by construction, and for the mlp vmap and
+the loop compute the same numbers; benchmarks/train_throughput.py times them.)"""
 
 
 def uasnet(*args: str) -> None:
