@@ -109,6 +109,7 @@ def main() -> None:
     curves: dict[str, list[float]] = {}
     for name, (algo, changes) in variants.items():
         episodes, walls = [], []
+        seed_curves: list[list[float]] = []
         for seed in seeds:
             run = out / "runs" / f"{name}_s{seed}"
             train(args.scenario, algo, seed, args.episodes, run, changes)
@@ -116,8 +117,9 @@ def main() -> None:
                                  out / "eval" / f"{name}_s{seed}")  # fmt: skip
             walls.append(wall_s(run))
             costs = [float(r["cost"]) for r in csv.DictReader((run / "metrics.csv").open())]
-            if seed == seeds[0]:
-                curves[name] = costs
+            seed_curves.append(costs)
+        n = min(len(c) for c in seed_curves)
+        curves[name] = np.mean([c[:n] for c in seed_curves], axis=0).tolist()
         rows[name] = {**summary(episodes), "train_wall_s": walls, "algo": algo, "changes": changes}
     if not args.ablation:
         for h in HEURISTICS:
@@ -126,7 +128,8 @@ def main() -> None:
                                       "train_episodes": args.episodes, "eval_seed": EVAL_SEED,
                                       "rows": rows})  # fmt: skip
     plot_learning_curves(curves, out / "learning_curves.png",
-                         f"{args.scenario}: cost per training episode (seed {seeds[0]})",
+                         f"{args.scenario}: cost per training episode (mean of seeds "
+                         f"{', '.join(map(str, seeds))})",
                          "packet loss per episode")  # fmt: skip
     lines = ["| policy | packet loss | fading | overflow | training wall time (s) |",
              "|---|---|---|---|---|"]  # fmt: skip
