@@ -239,15 +239,16 @@ def test_own_rewards_credit_the_first_uav_that_delivers_a_sensors_update(tmp_pat
 
 @pytest.mark.timeout(300)
 def test_a_short_mf_hppo_run_on_the_aoi_demo_beats_rstd(tmp_path: Path) -> None:
-    """160 episodes of aoi_demo with a small network and lr 1e-3 (about 15 s): the greedy
-    policy's mean AoI is below RSTD's on the same evaluation episodes (measured: 0.79 x)."""
+    """96 episodes of aoi_demo with a small network and lr 2e-3 (about 8 s): the greedy
+    policy's mean AoI is below RSTD's on the same evaluation episodes (measured: 0.82 x;
+    0.75 x with training seed 1)."""
     from policies.evaluate import run_episodes, summarise
 
     cfg = write_hppo_config(tmp_path, hidden=64, lstm_size=32, sensor_hidden=32,
-                            learning_rate=1e-3, num_envs=8, epochs=8, minibatches=4,
-                            sequence_length=0, checkpoint_every=80)  # fmt: skip
+                            learning_rate=2e-3, num_envs=8, epochs=8, minibatches=4,
+                            sequence_length=0, checkpoint_every=48)  # fmt: skip
     scen = ROOT / "scenarios" / "aoi_demo.yaml"
-    policy = runs.train(str(scen), "mf_hppo", tmp_path / "run", str(cfg), episodes=160, seed=0,
+    policy = runs.train(str(scen), "mf_hppo", tmp_path / "run", str(cfg), episodes=96, seed=0,
                         device="cpu", progress=False)  # fmt: skip
     sc = load_scenario(scen)
     learned = summarise(run_episodes(sc, str(policy), 16, 77, progress=False))["aoi"]
