@@ -95,7 +95,9 @@ def assert_mission_equals_eval(scen: Path, out: Path, policy: str, seed: int) ->
     return assert_equals_eval(sc, read_records(out / "records.jsonl"), decisions, policy, seed)
 
 
-@pytest.mark.parametrize(("policy", "seed"), [("lqca", 1), ("chsa", 0)])
+@pytest.mark.parametrize(
+    ("policy", "seed"), [("lqca", 1), pytest.param("chsa", 0, marks=pytest.mark.slow)]
+)
 def test_lockstep_mission_costs_equal_eval_frame_by_frame(
     tmp_path: Path, policy: str, seed: int
 ) -> None:
@@ -115,7 +117,9 @@ def test_lockstep_mission_costs_equal_eval_frame_by_frame(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("policy", "seed"), [("lqca", 1), ("chsa", 0)])
+@pytest.mark.parametrize(
+    ("policy", "seed"), [("lqca", 1), pytest.param("chsa", 0, marks=pytest.mark.slow)]
+)
 def test_lockstep_demo_mission_costs_equal_eval_in_all_120_frames(
     tmp_path: Path, policy: str, seed: int
 ) -> None:

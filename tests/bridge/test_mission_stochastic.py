@@ -42,8 +42,8 @@ def decisions(out: Path, uav: int) -> list[dict]:
 
 @pytest.mark.parametrize(
     ("problem", "policy", "seed"),
-    [("packet_loss", "rsa", 11), ("packet_loss", "rsa", 3), ("aoi", "rstd", 11),
-     ("aoi", "rstd", 3)],
+    [("packet_loss", "rsa", 11), pytest.param("packet_loss", "rsa", 3, marks=pytest.mark.slow),
+     ("aoi", "rstd", 11), pytest.param("aoi", "rstd", 3, marks=pytest.mark.slow)],
 )  # fmt: skip
 def test_random_policies_fly_as_eval_draws(
     tmp_path: Path, problem: str, policy: str, seed: int

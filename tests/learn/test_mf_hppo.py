@@ -230,7 +230,10 @@ def test_own_rewards_credit_the_first_uav_that_delivers_a_sensors_update(tmp_pat
     got = learner.agent_rewards(np.zeros(2), aoi, sensor, {"outcome": outcome})
     expected = np.array([[aoi[0, 4], 0.0, 0.0], [aoi[1, 1], 0.0, aoi[1, 3]]]).T / j
     np.testing.assert_allclose(got, expected)
-    team = HppoLearner(sc, runs.make_config(runs.algorithm("mf_hppo"), TINY_HPPO, "t"), 0, "cpu")
+    team_cfg = runs.make_config(
+        runs.algorithm("mf_hppo"), {**TINY_HPPO, "reward_signal": "team"}, "t"
+    )
+    team = HppoLearner(sc, team_cfg, 0, "cpu")
     np.testing.assert_allclose(
         team.agent_rewards(np.array([-3.0, -4.0]), aoi, sensor, {"outcome": outcome}),
         [[-3.0, -4.0]] * 3,
