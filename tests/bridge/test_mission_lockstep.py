@@ -95,9 +95,8 @@ def assert_mission_equals_eval(scen: Path, out: Path, policy: str, seed: int) ->
     return assert_equals_eval(sc, read_records(out / "records.jsonl"), decisions, policy, seed)
 
 
-@pytest.mark.parametrize(
-    ("policy", "seed"), [("lqca", 1), pytest.param("chsa", 0, marks=pytest.mark.slow)]
-)
+@pytest.mark.slow  # the default suite checks the same equality with the exported policies
+@pytest.mark.parametrize(("policy", "seed"), [("lqca", 1), ("chsa", 0)])
 def test_lockstep_mission_costs_equal_eval_frame_by_frame(
     tmp_path: Path, policy: str, seed: int
 ) -> None:
@@ -117,9 +116,8 @@ def test_lockstep_mission_costs_equal_eval_frame_by_frame(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("policy", "seed"), [("lqca", 1), pytest.param("chsa", 0, marks=pytest.mark.slow)]
-)
+@pytest.mark.slow  # the default suite checks the same equality with the exported policies
+@pytest.mark.parametrize(("policy", "seed"), [("lqca", 1), ("chsa", 0)])
 def test_lockstep_demo_mission_costs_equal_eval_in_all_120_frames(
     tmp_path: Path, policy: str, seed: int
 ) -> None:
@@ -210,6 +208,7 @@ def test_lockstep_mission_flies_an_exported_policy_file_as_eval_does(tmp_path: P
     assert (sensors >= 0).any()  # it did schedule sensors
 
 
+@pytest.mark.slow  # tests/bridge/test_mission_run.py checks SIGTERM in the default suite
 def test_sigterm_stops_a_lockstep_mission_and_keeps_partial_results(tmp_path: Path) -> None:
     scen = short_demo(tmp_path, frames=60, fleet={"altitude_m": LOWER_M})
     out = tmp_path / "out"
