@@ -48,6 +48,11 @@ def doc(text: str, **kwargs: Any) -> Any:
     return field(metadata={"doc": text}, **kwargs)
 
 
+def config_docs(config_type: type) -> dict[str, str]:
+    """Each field of a config dataclass built with `doc`, and its doc."""
+    return {f.name: f.metadata.get("doc", "") for f in fields(config_type)}
+
+
 @dataclass(frozen=True)
 class DqnConfig:
     """The MADRL-SA family's settings; every field is documented and can be set from
@@ -165,10 +170,6 @@ PRESETS: dict[str, dict[str, Any]] = {
     ),
 }  # fmt: skip
 """The named algorithms of this file: DqnConfig field values."""
-
-
-def config_docs() -> dict[str, str]:
-    return {f.name: f.metadata.get("doc", "") for f in fields(DqnConfig)}
 
 
 class DqnLearner:

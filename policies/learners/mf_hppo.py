@@ -32,7 +32,7 @@ from __future__ import annotations
 import copy
 import json
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -161,10 +161,6 @@ PRESETS: dict[str, dict[str, Any]] = {
     "ppo": {**_IMPROVED, "lstm": False, "mean_field": False},
 }  # fmt: skip
 """The named algorithms of this file: HppoConfig field values."""
-
-
-def config_docs() -> dict[str, str]:
-    return {f.name: f.metadata.get("doc", "") for f in fields(HppoConfig)}
 
 
 class RunningScale:

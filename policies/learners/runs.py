@@ -64,7 +64,6 @@ class Algorithm:
     """(scenario, config, seed, device) -> the learner (play_round, state_dict, ...)."""
     greedy_type: Any = dqn.DqnGreedyModule
     """learner -> the torch module `uasnet export` writes."""
-    config_docs: Any = dqn.config_docs
 
 
 ALGORITHMS: dict[str, Algorithm] = {
@@ -83,7 +82,7 @@ ALGORITHMS: dict[str, Algorithm] = {
     **{
         name: Algorithm(
             name, Problem.AOI, mf_hppo.HppoConfig, mf_hppo.PRESETS[name], text,
-            mf_hppo.HppoLearner, mf_hppo.HppoGreedyModule, mf_hppo.config_docs,
+            mf_hppo.HppoLearner, mf_hppo.HppoGreedyModule,
         )
         for name, text in (
             ("mf_hppo", "MF-HPPO, the best variant (LSTM, mean field, value normalisation)"),
@@ -417,7 +416,7 @@ def train(
                 "scenario": scenario.model_dump(mode="json"),
                 "scenario_hash": scenario_hash(scenario),
                 "config_hash": spec.config_hash,
-                "config_docs": algo.config_docs(),
+                "config_docs": dqn.config_docs(algo.config_type),
                 "command": (
                     f"uasnet train {scenario_path} --algo {algo.name} --episodes {n} "
                     f"--seed {spec.seed}" + (f" --config {config_path}" if config_path else "")

@@ -227,7 +227,7 @@ def test_lockstep_mission_flies_a_recurrent_mf_hppo_file_as_eval_does(tmp_path: 
     train` and written by `uasnet export`: each companion's OnnxPolicy carries its UAV's
     state from frame to frame, and the mission's per-frame AoI and tracks are eval's."""
     from tests.bridge.test_mission_stochastic import short_mission_scenario
-    from tests.learn.test_mf_hppo import write_hppo_config
+    from tests.learn.conftest import write_hppo_config
     from uasnet.cli import main
 
     scen = short_mission_scenario(tmp_path, "aoi")

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-import yaml
 
 from policies.envs.vector import UasnetVectorEnv
 from policies.learners import runs
@@ -21,32 +20,7 @@ from policies.runtime.onnx_policy import OnnxPolicy
 from scenarios import load_scenario
 from sitl.model.world import World
 from tests.harness.paths import ROOT
-
-TINY_HPPO = {
-    "hidden": 32,
-    "lstm_size": 16,
-    "num_envs": 2,
-    "epochs": 2,
-    "minibatches": 2,
-    "sequence_length": 5,
-    "checkpoint_every": 2,
-}
-"""A small network: about a second per round."""
-
-
-def aoi_copy(tmp_path: Path, frames: int, name: str = "aoi_short") -> Path:
-    data = yaml.safe_load((ROOT / "scenarios" / "aoi_demo.yaml").read_text())
-    data["name"] = name
-    data["time"] = {"duration_s": float(frames)}
-    path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
-
-
-def write_hppo_config(tmp_path: Path, **changes: object) -> Path:
-    path = tmp_path / "hppo.yaml"
-    path.write_text(yaml.safe_dump({**TINY_HPPO, **changes}))
-    return path
+from tests.learn.conftest import TINY_HPPO, aoi_copy, write_hppo_config
 
 
 def test_hybrid_log_prob_and_entropy_are_the_sums_of_their_parts() -> None:
