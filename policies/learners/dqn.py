@@ -1,4 +1,5 @@
-"""MADRL-SA and DRL-SA (thesis ch. 3, Algorithm 1): one DQN per UAV, cost-minimising.
+"""MADRL-SA and DRL-SA (thesis ch. 3, Algorithm 1), and MADQN (the ch. 4 baseline): one DQN
+per UAV, cost-minimising.
 
 Each UAV i has a Q network Q_i(s, a) estimating the discounted packet-loss cost of taking
 a = (sensor, modulation, speed) in its state s (its uasnet-obs/1 features, which include the
@@ -15,6 +16,13 @@ UAVs act epsilon-greedily (argmin Q) every frame and share the team's cost.
   worlds stepped at once; parameter sharing with an agent id is a switch too.
 - `drl_sa` is the thesis' single-agent baseline: the same DQN with the visit records removed
   from its input, so each UAV learns as if alone.
+- `madqn` is the thesis' ch. 4 baseline on the AoI problem, "each agent running DQN
+  cooperate to reduce average AoI following circular trajectories", i.e. trajectory planning
+  in a discrete space: the same learner with the action (sensor, heading, speed), the motion
+  one of `motion_headings` compass headings at one of the `motion_speeds` fractions of v_max
+  (a closed loop is flown as a polygon of such legs: at 8 headings, turning by one heading a
+  frame flies an octagon). The cost is the frame's mean AoI ('team') or, 'local', minus the
+  AoI the UAV's own delivery took off it (policies.learners.aoi_credit, MF-HPPO's 'own').
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ import torch
 from numpy.typing import NDArray
 
 from policies.envs.vector import UasnetVectorEnv
+from policies.learners.aoi_credit import own_aoi_credit, sensor_aoi_s
 from policies.learners.networks import AgentMLPs, SensorQNets
 from policies.learners.replay import FrameReplay
 from policies.runtime.features import OWN_FEATURES, PER_SENSOR_FEATURES, feature_size
@@ -59,9 +68,10 @@ class DqnConfig:
     `uasnet train --config FILE.yaml`."""
 
     cost_signal: str = doc(
-        "What each UAV learns to minimise: 'team' (the frame's packet loss, the same for all, "
-        "thesis) or 'local' (its own failed transmissions plus the overflow at the sensors "
-        "in its range this frame, sensors in several UAVs' ranges counting for each)."
+        "What each UAV learns to minimise: 'team' (the frame's packet loss or mean AoI, the "
+        "same for all, thesis) or 'local' (packet loss: its own failed transmissions plus the "
+        "overflow at the sensors in its range this frame, sensors in several UAVs' ranges "
+        "counting for each; AoI: minus the age, divided by J, of the update it delivered)."
     )
     visit_records: bool = doc(
         "Feed the visit records (time since any UAV last visited each sensor) to the network; "
@@ -91,6 +101,15 @@ class DqnConfig:
     hidden: tuple[int, ...] = doc("Hidden layer widths (ReLU).", default=(400, 300))
     sensor_hidden: tuple[int, ...] = doc(
         "The per_sensor network's two hidden widths.", default=(64, 64)
+    )
+    motion_headings: int = doc(
+        "AoI problem (madqn): compass headings of the discrete motion, evenly spaced from "
+        "north, clockwise.",
+        default=8,
+    )
+    motion_speeds: tuple[float, ...] = doc(
+        "AoI problem (madqn): the discrete motion's speeds as fractions of v_max (0: hover).",
+        default=(0.0, 0.5, 1.0),
     )
     learning_rate: float = doc("Adam step size.", default=1e-3)
     gamma: float = doc("Discount factor.", default=0.99)
@@ -126,6 +145,9 @@ class DqnConfig:
             (len(self.sensor_hidden) == 2 and all(1 <= h <= 4096 for h in self.sensor_hidden),
              "sensor_hidden must be two widths in 1..4096"),
             (self.batching in ("vmap", "loop"), "batching must be 'vmap' or 'loop'"),
+            (1 <= self.motion_headings <= 64, "motion_headings must be in 1..64"),
+            (1 <= len(self.motion_speeds) <= 16 and all(0 <= v <= 1 for v in self.motion_speeds),
+             "motion_speeds must be 1 to 16 fractions of v_max in [0, 1]"),
             (self.loss in ("mse", "huber"), "loss must be 'mse' or 'huber'"),
             (1 <= self.n_step <= 100, "n_step must be in 1..100"),
             (len(self.hidden) >= 1 and all(1 <= h <= 8192 for h in self.hidden),
@@ -168,27 +190,44 @@ PRESETS: dict[str, dict[str, Any]] = {
         mask_unreachable=True, double_dqn=True, n_step=3, share_parameters=False,
         batching="vmap", num_envs=4, updates_per_step=2, target_update_every=250,
     ),
+    "madqn": dict(
+        architecture="per_sensor", head="flat", cost_signal="local", visit_records=True,
+        mask_unreachable=True, double_dqn=True, n_step=3, share_parameters=False,
+        batching="vmap", num_envs=4, updates_per_step=2, target_update_every=250,
+    ),
 }  # fmt: skip
 """The named algorithms of this file: DqnConfig field values."""
 
 
-class DqnLearner:
-    """I cost-minimising DQN agents on one packet-loss scenario."""
+def motion_table(config: DqnConfig) -> NDArray[np.float64]:
+    """(H, S, 2) the (north, east) velocity, as a fraction of v_max, of each discrete motion
+    (heading h, speed s) of the AoI problem."""
+    angle = 2 * np.pi * np.arange(config.motion_headings) / config.motion_headings
+    unit = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+    return unit[:, None, :] * np.asarray(config.motion_speeds, dtype=np.float64)[None, :, None]
 
-    problem = Problem.PACKET_LOSS
+
+class DqnLearner:
+    """I cost-minimising DQN agents on one scenario. Each UAV's action has three discrete
+    parts: (sensor, modulation, speed level) for packet loss, (sensor, heading, speed) for
+    AoI (motion_table)."""
 
     def __init__(self, scenario: Scenario, config: DqnConfig, seed: int, device: str) -> None:
-        if scenario.problem is not Problem.PACKET_LOSS:
-            raise ValueError("the DQN learners solve the packet-loss problem")
         self.scenario = scenario
+        self.problem = scenario.problem
         self.config = config
         self.device = torch.device(device)
         self.n_agents = scenario.fleet.count
         self.n_sensors = scenario.sensors.count
-        self.heads = (
-            self.n_sensors + 1,
-            scenario.channel.max_modulation,
-            len(scenario.fleet.speed_levels_m_s),
+        self.motion = motion_table(config)
+        self.heads: tuple[int, int, int] = (
+            (
+                self.n_sensors + 1,
+                scenario.channel.max_modulation,
+                len(scenario.fleet.speed_levels_m_s),
+            )
+            if self.problem is Problem.PACKET_LOSS
+            else (self.n_sensors + 1, config.motion_headings, len(config.motion_speeds))
         )
         self.n_features = feature_size(self.n_sensors)
         out = math.prod(self.heads) if config.head == "flat" else sum(self.heads)
@@ -338,13 +377,30 @@ class DqnLearner:
             self.q_target.load_state_dict(self.q.state_dict())
         return float(loss.detach()) / (1 if cfg.share_parameters else self.n_agents)
 
+    def env_action(self, raw: NDArray[np.int64]) -> Any:
+        """(B, I, 3) raw actions -> the env's action (AoI: the motion as a velocity)."""
+        if self.problem is Problem.PACKET_LOSS:
+            return raw
+        velocity = self.motion[raw[..., 1], raw[..., 2]].astype(np.float32)
+        return {"sensor": raw[..., 0], "velocity": velocity}
+
     def agent_costs(
-        self, reward: NDArray[np.float64], mask: NDArray[np.bool_], info: dict[str, Any]
+        self,
+        reward: NDArray[np.float64],
+        mask: NDArray[np.bool_],
+        info: dict[str, Any],
+        obs: NDArray[np.float32],
+        action: NDArray[np.int64],
     ) -> NDArray[np.float64]:
-        """(B, I) what each UAV learns from this frame (cost_signal)."""
+        """(B, I) what each UAV learns from this frame (cost_signal), given the frame's
+        observation and raw actions."""
         b = reward.shape[0]
         if self.config.cost_signal == "team":
             return np.broadcast_to(-reward[:, None], (b, self.n_agents))
+        if self.problem is Problem.AOI:
+            aoi_before = sensor_aoi_s(obs, self.scenario)
+            gained = own_aoi_credit(aoi_before, action[..., 0], info["outcome"], self.n_sensors)
+            return -gained.T
         faded = (info["outcome"] == FADED).astype(np.float64)
         in_range = mask[..., : self.n_sensors].astype(np.float64)
         overflow = np.einsum("bij,bj->bi", in_range, info["overflow_by_sensor"].astype(np.float64))
@@ -362,17 +418,23 @@ class DqnLearner:
         eps = self.epsilon(total_episodes)
         obs, info = env.reset()
         b = env.num_envs
-        parts = {"fading_loss": np.zeros(b), "overflow": np.zeros(b)}
+        names = (
+            ("fading_loss", "overflow") if self.problem is Problem.PACKET_LOSS else ("aoi_mean_s",)
+        )
+        parts = {k: np.zeros(b) for k in names}
         losses: list[float] = []
         start_rows = math.ceil(cfg.learning_starts / b)
+        frames = 0
         while True:
             mask = info["sensor_mask"]
             action = self.act(obs, mask, eps)
-            next_obs, reward, terminated, truncated, next_info = env.step(action)
+            next_obs, reward, terminated, truncated, next_info = env.step(self.env_action(action))
             done = bool(terminated[0] or truncated[0])
-            self.replay.add(obs, action, self.agent_costs(reward, mask, next_info), done, mask)
+            costs = self.agent_costs(reward, mask, next_info, obs, action)
+            self.replay.add(obs, action, costs, done, mask)
             for k in parts:
                 parts[k] += next_info[k]
+            frames += 1
             self.env_steps += 1
             if (
                 self.replay.written >= start_rows
@@ -385,15 +447,16 @@ class DqnLearner:
                 break
         seeds = info["episode_seed"]
         loss = float(np.mean(losses)) if losses else float("nan")
+        if self.problem is Problem.AOI:
+            parts["aoi_mean_s"] /= frames
         rows = []
         for w in range(b):
             rows.append(
                 {
                     "episode": self.episodes_done + w,
                     "episode_seed": int(seeds[w]),
-                    "cost": float(parts["fading_loss"][w] + parts["overflow"][w]),
-                    "fading_loss": float(parts["fading_loss"][w]),
-                    "overflow": float(parts["overflow"][w]),
+                    "cost": float(sum(v[w] for v in parts.values())),
+                    **{k: float(v[w]) for k, v in parts.items()},
                     "epsilon": eps,
                     "loss": loss,
                     "updates": self.updates,
@@ -445,9 +508,10 @@ class DqnLearner:
 class DqnGreedyModule(torch.nn.Module):
     """The greedy policy of a DqnLearner as a standalone graph, what `uasnet export` writes:
     (obs [N, F], uav_index [N]) -> sensor_logits [N, J+1], modulation_logits [N, M],
-    speed_logits [N, L], whose argmaxes are the argmin-Q action of each row's UAV (with the
-    unreachable sensors masked as when training). Every UAV's network runs on every row and
-    each row keeps its own UAV's values; plain matmuls, so it exports to ONNX."""
+    speed_logits [N, L] (packet loss) or sensor_logits and velocity_ne_m_s [N, 2] (AoI: the
+    chosen motion in m/s), whose argmaxes are the argmin-Q action of each row's UAV (with
+    the unreachable sensors masked as when training). Every UAV's network runs on every row
+    and each row keeps its own UAV's values; plain matmuls, so it exports to ONNX."""
 
     def __init__(self, learner: DqnLearner) -> None:
         super().__init__()
@@ -463,10 +527,12 @@ class DqnGreedyModule(torch.nn.Module):
         for p in self.net.parameters():
             p.requires_grad_(False)
         self.register_buffer("input_mask", learner.input_mask.detach().clone().cpu())
+        self.aoi = learner.problem is Problem.AOI
+        v_max = float(learner.scenario.fleet.limits.v_max_m_s)
+        table = torch.as_tensor(learner.motion.reshape(-1, 2) * v_max, dtype=torch.float32)
+        self.register_buffer("velocity_ne_m_s", table)
 
-    def forward(
-        self, obs: torch.Tensor, uav_index: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(self, obs: torch.Tensor, uav_index: torch.Tensor) -> tuple[torch.Tensor, ...]:
         x = obs * self.get_buffer("input_mask")
         agents = torch.arange(self.n_agents, device=obs.device)
         onehot = (uav_index[:, None] == agents[None, :]).to(obs.dtype)  # (N, A)
@@ -486,6 +552,14 @@ class DqnGreedyModule(torch.nn.Module):
             def one_hot(k: torch.Tensor, width: int) -> torch.Tensor:
                 return (k[:, None] == torch.arange(width, device=obs.device)[None, :]).to(obs.dtype)
 
+            if self.aoi:
+                return one_hot(sensor, j1), self._velocity(mod, speed)
             return one_hot(sensor, j1), one_hot(mod, m), one_hot(speed, ls)
         qs, qm, ql = torch.split(q, [j1, m, ls], dim=-1)
+        if self.aoi:
+            return -(qs + penalty), self._velocity(qm.argmin(dim=1), ql.argmin(dim=1))
         return -(qs + penalty), -qm, -ql
+
+    def _velocity(self, heading: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
+        """(N,) motion indices -> (N, 2) their velocity in m/s."""
+        return self.get_buffer("velocity_ne_m_s")[heading * self.heads[2] + speed]

@@ -40,11 +40,11 @@ import torch
 from numpy.typing import NDArray
 
 from policies.envs.vector import UasnetVectorEnv
+from policies.learners.aoi_credit import own_aoi_credit, sensor_aoi_s
 from policies.learners.dqn import doc
 from policies.learners.recurrent import HybridActorCritic
 from policies.runtime.features import OWN_FEATURES, feature_size
 from scenarios.schema import Problem, Scenario
-from sitl.model.world import OUTCOME_NAMES
 
 LEARNER_STREAM = 0x0A01_99F0
 """Second entropy word of the learner's numpy stream (action sampling, minibatch order)."""
@@ -52,9 +52,6 @@ MEAN_FIELD_OWN = (6, 7)
 """uasnet-obs/1 own features holding the mean-field velocity."""
 MEAN_FIELD_BLOCK = 9
 """Index of the mean-field sensor-share block among the per-sensor blocks."""
-AOI_BLOCK = 8
-"""Index of the AoI block (aoi_s / duration_s) among the per-sensor blocks."""
-SUCCESS = OUTCOME_NAMES.index("success")
 MASKED_LOGIT = -1e9
 """Logit of a sensor out of range (finite, so the exported logits stay finite)."""
 
@@ -336,7 +333,7 @@ class HppoLearner:
                     "sensor": chosen,
                     "velocity": np.swapaxes(velocity.cpu().numpy(), 0, 1).astype(np.float32),
                 }
-                aoi_before = self._aoi_s(obs)
+                aoi_before = sensor_aoi_s(obs, self.scenario)
                 obs, reward, _, _, info = env.step(action)
                 rewards[t] = self.agent_rewards(reward, aoi_before, chosen, info)
                 aoi += info["aoi_mean_s"]
@@ -349,12 +346,6 @@ class HppoLearner:
         )
         return roll, aoi / t_len, info
 
-    def _aoi_s(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
-        """(B, J) the AoI of each sensor as UAV 0's features hold it (every UAV's agree)."""
-        start = OWN_FEATURES + AOI_BLOCK * self.n_sensors
-        block = obs[:, 0, start : start + self.n_sensors].astype(np.float64)
-        return block * float(self.scenario.time.duration_s)
-
     def agent_rewards(
         self,
         reward: NDArray[np.float64],
@@ -366,16 +357,7 @@ class HppoLearner:
         b = reward.shape[0]
         if self.config.reward_signal == "team":
             return np.broadcast_to(reward[None, :], (self.n_agents, b))
-        gained = np.zeros((self.n_agents, b))
-        success = info["outcome"] == SUCCESS
-        for w in range(b):
-            seen: set[int] = set()
-            for i in range(self.n_agents):
-                j = int(sensor[w, i])
-                if success[w, i] and j < self.n_sensors and j not in seen:
-                    seen.add(j)
-                    gained[i, w] = aoi_before[w, j] / self.n_sensors
-        return gained
+        return own_aoi_credit(aoi_before, sensor, info["outcome"], self.n_sensors)
 
     def play_round(self, env: UasnetVectorEnv, total_episodes: int) -> list[dict[str, float]]:
         """num_envs episodes at once, then the PPO update; one metrics row per episode."""

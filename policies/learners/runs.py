@@ -79,6 +79,10 @@ ALGORITHMS: dict[str, Algorithm] = {
         "drl_sa", Problem.PACKET_LOSS, dqn.DqnConfig, dqn.PRESETS["drl_sa"],
         "DRL-SA, the thesis' single-agent baseline (no visit records)",
     ),
+    "madqn": Algorithm(
+        "madqn", Problem.AOI, dqn.DqnConfig, dqn.PRESETS["madqn"],
+        "MADQN, the thesis' ch. 4 baseline: the MADRL-SA DQN choosing sensor, heading, speed",
+    ),
     **{
         name: Algorithm(
             name, Problem.AOI, mf_hppo.HppoConfig, mf_hppo.PRESETS[name], text,
@@ -139,6 +143,13 @@ def _coerce(name: str, value: Any, default: Any, source: str) -> Any:
         if not isinstance(value, str):
             raise bad("a string")
         return value
+    if isinstance(default, tuple) and all(isinstance(v, float) for v in default):
+        if not isinstance(value, list | tuple) or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            for v in value
+        ):
+            raise bad("a list of numbers")
+        return tuple(float(v) for v in value)
     if isinstance(default, tuple):
         if not isinstance(value, list | tuple) or not all(
             isinstance(v, int) and not isinstance(v, bool) for v in value

@@ -14,6 +14,7 @@ from policies.learners import runs
 from policies.runtime.loader import load_policy
 from policies.runtime.onnx_policy import OnnxPolicy
 from scenarios import load_scenario
+from scenarios.schema import Problem
 from sitl.model.interface import Observation
 from sitl.model.world import World
 from tests.learn.conftest import write_config
@@ -22,8 +23,10 @@ OBSERVATIONS = 1_000
 
 
 def observations(sc, n: int) -> Observation:
-    """n UAV observations (worlds x frames x UAVs) from episodes flown by rsa."""
-    world, pol = World(sc), load_policy("rsa", sc)
+    """n UAV observations (worlds x frames x UAVs) from episodes flown by the random
+    heuristic of the scenario's problem."""
+    world = World(sc)
+    pol = load_policy("rsa" if sc.problem is Problem.PACKET_LOSS else "rstd", sc)
     seeds = list(range(20))
     world.reset(seeds)
     pol.reset(seeds)

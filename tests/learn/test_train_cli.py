@@ -83,6 +83,8 @@ def test_an_algorithm_of_the_other_problem_is_refused(
         ("head: wide\n", "head must be 'flat' or 'branching'"),
         ("learning_rate: .nan\n", "expected a finite number"),
         ("hidden: [64, true]\n", "expected a list of integers"),
+        ("motion_speeds: [0.5, fast]\n", "field 'motion_speeds': expected a list of numbers"),
+        ("motion_speeds: [0.5, 2]\n", "motion_speeds must be 1 to 16 fractions of v_max"),
         ("- 1\n", "expected a mapping of config fields"),
         ("a: [\n", "not valid YAML"),
     ],

@@ -12,7 +12,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--algo",
         required=True,
         help="packet loss: madrl_sa, madrl_sa_thesis, drl_sa; "
-        "AoI: mf_hppo, mf_hppo_thesis, mf_hppo_no_lstm, ppo",
+        "AoI: mf_hppo, mf_hppo_thesis, mf_hppo_no_lstm, ppo, madqn",
     )
     p.add_argument("--config", help="YAML file of config fields to change (policies.learners)")
     p.add_argument("--episodes", type=int, help="episode budget (default 200)")
