@@ -21,9 +21,10 @@ def _save(fig: plt.Figure, target: Path) -> None:
     plt.close(fig)
 
 
-def plot_trajectories(log: EpisodeLog, scenario: Scenario, target: Path, episode: int = 0) -> None:
-    """UAV tracks of one episode over the sensor field (east right, north up)."""
-    fig, ax = plt.subplots(figsize=(6.5, 6.0))
+def draw_trajectories(
+    ax: plt.Axes, log: EpisodeLog, scenario: Scenario, episode: int = 0, legend: bool = True
+) -> None:
+    """UAV tracks of one episode over the sensor field on `ax` (east right, north up)."""
     s = log.sensor_ne_m
     ax.scatter(s[:, 1], s[:, 0], s=14, c="0.35", marker="s", label="sensors", zorder=2)
     pos = log.positions_ned_m[episode]
@@ -40,8 +41,28 @@ def plot_trajectories(log: EpisodeLog, scenario: Scenario, target: Path, episode
     ax.set_aspect("equal")
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
+    if legend:
+        ax.legend(loc="upper right", fontsize=8)
+
+
+def plot_trajectories(log: EpisodeLog, scenario: Scenario, target: Path, episode: int = 0) -> None:
+    """UAV tracks of one episode over the sensor field (east right, north up)."""
+    fig, ax = plt.subplots(figsize=(6.5, 6.0))
+    draw_trajectories(ax, log, scenario, episode)
     ax.set_title(f"{scenario.name}: UAV tracks, episode {episode} (o = start)")
-    ax.legend(loc="upper right", fontsize=8)
+    _save(fig, target)
+
+
+def plot_trajectory_panels(
+    panels: list[tuple[EpisodeLog, Scenario, str]], target: Path, title: str, episode: int = 0
+) -> None:
+    """One panel of UAV tracks per (log, scenario, panel title), side by side (the thesis'
+    Fig. 5: the same policy over several sensor layouts)."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 5.4), squeeze=False)
+    for k, (ax, (log, scenario, name)) in enumerate(zip(axes[0], panels, strict=True)):
+        draw_trajectories(ax, log, scenario, episode, legend=k == 0)
+        ax.set_title(name, fontsize=10)
+    fig.suptitle(title)
     _save(fig, target)
 
 
