@@ -16,6 +16,7 @@ least 1/4 of the env-alone rate.
     python benchmarks/train_throughput.py [--scenario madrl_sa_paper] [--algo madrl_sa]
         [--episodes 16] [--out out.json]
     python benchmarks/train_throughput.py --scenario mfhppo_paper --algo mf_hppo
+    python benchmarks/train_throughput.py --scenario mfhppo_paper --algo madqn
 """
 
 from __future__ import annotations
@@ -69,7 +70,8 @@ def main() -> None:
     else:
         obs, info = env.reset(seed=1)
         for _ in range(frames):
-            obs, _, _, _, info = env.step(learner.act(obs, info["sensor_mask"], 0.05))
+            raw = learner.act(obs, info["sensor_mask"], 0.05)
+            obs, _, _, _, info = env.step(learner.env_action(raw))
     act_rate = frames * b * agents / (time.perf_counter() - t0)
 
     # full training: rounds fill the memory past learning_starts, then timed rounds
