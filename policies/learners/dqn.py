@@ -10,12 +10,14 @@ UAVs act epsilon-greedily (argmin Q) every frame and share the team's cost.
 - `madrl_sa_thesis` is Algorithm 1 as written: a flat Q head over J+1 x M x L joint actions,
   2 hidden layers of 400 and 300 ReLU units, lr 1e-3, discount 0.99, batch 100, squared TD
   error, epsilon 0.05, one update per frame, one world at a time.
-- `madrl_sa` (the default) is the same family with each improvement a switch of DqnConfig:
-  masking unreachable sensors when acting and in the TD target, a factored (branching) head
-  Q = Q_sensor + Q_modulation + Q_speed, double DQN, n-step returns, decaying epsilon, B
-  worlds stepped at once; parameter sharing with an agent id is a switch too.
+- `madrl_sa` (the default) is the same family with each change a switch of DqnConfig: the
+  per-sensor network, each UAV's own cost, masking unreachable sensors when acting and in the
+  TD target, double DQN, 3-step returns, decaying epsilon, B worlds stepped at once, and
+  parameter sharing: one network for every UAV with a one-hot UAV id in its input (each UAV
+  still acts on its own state and learns from its own cost). A factored (branching) head
+  Q = Q_sensor + Q_modulation + Q_speed is a switch too (docs/results.md, the ablation).
 - `drl_sa` is the thesis' single-agent baseline: the same DQN with the visit records removed
-  from its input, so each UAV learns as if alone.
+  from its input and one network per UAV, so each UAV learns as if alone.
 - `madqn` is the thesis' ch. 4 baseline on the AoI problem, "each agent running DQN
   cooperate to reduce average AoI following circular trajectories", i.e. trajectory planning
   in a discrete space: the same learner with the action (sensor, heading, speed), the motion
@@ -176,7 +178,7 @@ class DqnConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "madrl_sa": dict(
         architecture="per_sensor", head="flat", cost_signal="local", visit_records=True,
-        mask_unreachable=True, double_dqn=True, n_step=3, share_parameters=False,
+        mask_unreachable=True, double_dqn=True, n_step=3, share_parameters=True,
         batching="vmap", num_envs=4, updates_per_step=2, target_update_every=250,
     ),
     "madrl_sa_thesis": dict(
