@@ -192,7 +192,8 @@ def test_lockstep_mission_flies_an_exported_policy_file_as_eval_does(tmp_path: P
     scen = short_demo(tmp_path, frames=20, network={"signing_key_hex": "ab" * 32})
     run_dir = tmp_path / "run"
     assert main(["train", str(scen), "--algo", "madrl_sa", "--episodes", "2", "--seed", "2",
-                 "--config", str(write_config(tmp_path)), "--out", str(run_dir),
+                 "--config", str(write_config(tmp_path, share_parameters=False)),
+                 "--out", str(run_dir),
                  "--device", "cpu", "--quiet"]) == 0  # fmt: skip
     policy = tmp_path / "exported.onnx"
     assert main(["export", str(run_dir), "--out", str(policy)]) == 0

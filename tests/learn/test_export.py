@@ -44,9 +44,9 @@ def observations(sc, n: int) -> Observation:
 @pytest.mark.parametrize(
     ("algo", "changes"),
     [("madrl_sa", {}), ("madrl_sa_thesis", {"num_envs": 2}), ("drl_sa", {}),
-     ("madrl_sa", {"share_parameters": True}),
-     ("madrl_sa", {"architecture": "mlp", "head": "branching"}),
-     ("madrl_sa", {"head": "branching"}),
+     ("madrl_sa", {"share_parameters": False}),
+     ("madrl_sa", {"architecture": "mlp", "head": "branching", "share_parameters": False}),
+     ("madrl_sa", {"head": "branching", "share_parameters": False}),
      ("madrl_sa", {"architecture": "mlp", "share_parameters": True, "batching": "loop"})],
 )  # fmt: skip
 def test_exported_file_chooses_the_torch_policys_actions(

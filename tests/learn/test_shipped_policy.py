@@ -6,8 +6,12 @@ beats CHSA on the demo in `uasnet eval` over 16 episodes."""
 from __future__ import annotations
 
 import re
+from pathlib import Path
+
+import pytest
 
 from policies.evaluate import run_episodes, summarise
+from policies.learners import runs
 from policies.runtime.features import FEATURES_VERSION, feature_size
 from policies.runtime.onnx_policy import OnnxPolicy
 from scenarios import load_scenario
@@ -64,3 +68,33 @@ def test_the_shipped_mf_hppo_policy_beats_rstd_on_aoi_demo_over_16_episodes() ->
     learned = summarise(run_episodes(sc, str(SHIPPED_MF_HPPO), 16, EVAL_SEED, progress=False))
     rstd = summarise(run_episodes(sc, "rstd", 16, EVAL_SEED, progress=False))
     assert learned["aoi"]["mean_s"] < rstd["aoi"]["mean_s"], (learned["aoi"], rstd["aoi"])
+
+
+@pytest.mark.parametrize(
+    ("path", "scenario", "algo"),
+    [(SHIPPED, "demo", "madrl_sa"), (SHIPPED_MF_HPPO, "aoi_demo", "mf_hppo")],
+)
+def test_a_shipped_policy_was_trained_with_todays_configuration(
+    path: Path, scenario: str, algo: str
+) -> None:
+    """The file's config hash is what its README's command resolves to with the presets of
+    today: a change to a preset (or to its config fields) must come with a retrained file."""
+    readme = (path.parent / "README.md").read_text()
+    command = re.search(rf"uasnet train scenarios/{scenario}.yaml --algo {algo}[^\n`]*", readme)
+    assert command
+    args = command.group(0).split()
+    overrides = {}
+    if "--config" in args:
+        overrides = runs.read_config_file(ROOT / args[args.index("--config") + 1])
+    sc = load_scenario(ROOT / "scenarios" / f"{scenario}.yaml")
+    spec = runs.RunSpec(
+        algo,
+        runs.make_config(runs.algorithm(algo, sc), overrides, "README"),
+        int(args[args.index("--seed") + 1]),
+        int(args[args.index("--episodes") + 1]),
+        "cpu",
+        sc,
+    )
+    meta = OnnxPolicy(path, sc).meta
+    assert meta["config_hash"] == spec.config_hash
+    assert f"config hash {spec.config_hash}" in readme.replace("\n", " ")
