@@ -24,14 +24,14 @@ from scenarios.errors import UserError  # noqa: E402
 from scenarios.loader import load_scenario  # noqa: E402
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("scenarios", nargs="+", help="scenario files or shipped names")
     ap.add_argument("--policy", required=True, help="a policy file or a heuristic's name")
     ap.add_argument("--seed", type=int, default=1000, help="evaluation seed (episode 0 drawn)")
     ap.add_argument("--title", help="figure title (default: the policy)")
     ap.add_argument("--out", required=True, help="PNG file to write")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     panels = []
     try:
         for name in args.scenarios:

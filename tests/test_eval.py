@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 
 from policies.evaluate import run_episodes, summarise
@@ -104,20 +104,17 @@ def test_eval_rejects_bad_arguments(tmp_path: Path, uasnet_cmd: list[str]) -> No
         assert needle in run.stderr and "Traceback" not in run.stderr
 
 
-def test_the_trajectory_figure_draws_one_panel_per_scenario(tmp_path: Path) -> None:
+def test_the_trajectory_figure_draws_one_panel_per_scenario(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import runpy
+
+    figure = runpy.run_path(str(ROOT / "experiments" / "trajectory_figure.py"))
     out = tmp_path / "fig.png"
-    run = subprocess.run(
-        [sys.executable, "experiments/trajectory_figure.py", "mfhppo_normal", "mfhppo_square",
-         "--policy", "max_aoi", "--out", str(out)],
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert run.returncode == 0, run.stderr
+    args = ["aoi_demo", "mfhppo_square", "--policy", "max_aoi", "--out", str(out)]
+    assert figure["main"](args) == 0
     data = out.read_bytes()
     assert data[:8] == PNG_MAGIC and len(data) > 20_000
-    bad = subprocess.run(
-        [sys.executable, "experiments/trajectory_figure.py", "mfhppo_normal", "--policy",
-         "rsa", "--out", str(tmp_path / "x.png")],
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert bad.returncode == 2 and "packet_loss problem" in bad.stderr
-    assert "Traceback" not in bad.stderr and not (tmp_path / "x.png").exists()
+    bad = figure["main"](["aoi_demo", "--policy", "rsa", "--out", str(tmp_path / "x.png")])
+    err = capsys.readouterr().err
+    assert bad == 2 and "packet_loss problem" in err and not (tmp_path / "x.png").exists()

@@ -125,9 +125,9 @@ def test_madqns_local_cost_is_mf_hppos_own_reward_negated(tmp_path: Path) -> Non
 
 @pytest.mark.timeout(300)
 def test_a_short_madqn_run_on_the_aoi_demo_beats_rstd(tmp_path: Path) -> None:
-    """96 episodes of aoi_demo with a small, short-sighted config (about 15 s): the greedy
-    policy's mean AoI is below 0.9 x RSTD's on the same evaluation episodes (measured: 9.37 s
-    against RSTD's 14.16 s, 0.66 x)."""
+    """48 episodes of aoi_demo with a small, short-sighted config (about 4 s): the greedy
+    policy's mean AoI is below 0.9 x RSTD's on the same evaluation episodes (measured: 8.69 s
+    against RSTD's 14.16 s, 0.61 x; with training seeds 1 and 2: 0.60 x and 0.63 x)."""
     from policies.evaluate import run_episodes, summarise
 
     cfg = write_config(tmp_path, **MADQN_FAST)
@@ -141,4 +141,4 @@ def test_a_short_madqn_run_on_the_aoi_demo_beats_rstd(tmp_path: Path) -> None:
 
 
 MADQN_FAST = {**FAST_CONFIG, "checkpoint_every": 1000}
-MADQN_EPISODES = 96
+MADQN_EPISODES = 48
