@@ -42,11 +42,12 @@ def decisions(out: Path, uav: int) -> list[dict]:
 
 @pytest.mark.parametrize(
     ("problem", "policy", "seed"),
-    # the default suite flies rstd; rsa draws from the same per-(episode, UAV) streams, which
-    # tests/test_policy_streams.py holds equal between a companion and eval for both
+    # slow tests (make test-all); in the default suite tests/test_policy_streams.py holds a
+    # companion's random draws equal to eval's for every (world, UAV), for rsa and rstd
     [pytest.param("packet_loss", "rsa", 11, marks=pytest.mark.slow),
      pytest.param("packet_loss", "rsa", 3, marks=pytest.mark.slow),
-     ("aoi", "rstd", 11), pytest.param("aoi", "rstd", 3, marks=pytest.mark.slow)],
+     pytest.param("aoi", "rstd", 11, marks=pytest.mark.slow),
+     pytest.param("aoi", "rstd", 3, marks=pytest.mark.slow)],
 )  # fmt: skip
 def test_random_policies_fly_as_eval_draws(
     tmp_path: Path, problem: str, policy: str, seed: int

@@ -51,7 +51,12 @@ def short_demo(problem: str = "packet_loss") -> Scenario:
     return scenario_from_dict(data)
 
 
-@pytest.mark.parametrize(("problem", "policy"), [("packet_loss", "lqca"), ("aoi", "max_aoi")])
+@pytest.mark.parametrize(
+    ("problem", "policy"),
+    # the AoI problem's lockstep companions fly in the default suite in
+    # tests/bridge/test_mission_lockstep.py (the recurrent MF-HPPO file)
+    [("packet_loss", "lqca"), pytest.param("aoi", "max_aoi", marks=pytest.mark.slow)],
+)
 def test_companions_fly_a_short_mission(tmp_path: Path, problem: str, policy: str) -> None:
     sc = short_demo(problem)
     run = fly_lockstep(sc, policy, tmp_path, FleetConfig(seed=3))

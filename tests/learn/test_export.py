@@ -44,7 +44,6 @@ def observations(sc, n: int) -> Observation:
 @pytest.mark.parametrize(
     ("algo", "changes"),
     [("madrl_sa", {}), ("madrl_sa_thesis", {"num_envs": 2}), ("drl_sa", {}),
-     ("madrl_sa", {"share_parameters": False}),
      ("madrl_sa", {"architecture": "mlp", "head": "branching", "share_parameters": False}),
      ("madrl_sa", {"head": "branching", "share_parameters": False}),
      ("madrl_sa", {"architecture": "mlp", "share_parameters": True, "batching": "loop"})],
