@@ -1,11 +1,12 @@
 """MADRL-SA and DRL-SA (thesis ch. 3, Algorithm 1), and MADQN (the ch. 4 baseline): one DQN
 per UAV, cost-minimising.
 
-Each UAV i has a Q network Q_i(s, a) estimating the discounted packet-loss cost of taking
-a = (sensor, modulation, speed) in its state s (its uasnet-obs/1 features, which include the
-visit records delta = t - TVR as the time since any UAV last visited each sensor), a target
-network copied from it every `target_update_every` updates, and its own replay memory. The
-UAVs act epsilon-greedily (argmin Q) every frame and share the team's cost.
+Each UAV i has a Q network Q_i(s, a) (its own, or one shared with a UAV id input) estimating
+the discounted cost of taking a = (sensor, modulation, speed) (MADQN: sensor, heading, speed)
+in its state s (its uasnet-obs/1 features, which include the visit records delta = t - TVR
+as the time since any UAV last visited each sensor), a target network copied from it every
+`target_update_every` updates, and its own replay memory. The UAVs act epsilon-greedily
+(argmin Q) every frame and learn from the team's cost or their own (`cost_signal`).
 
 - `madrl_sa_thesis` is Algorithm 1 as written: a flat Q head over J+1 x M x L joint actions,
   2 hidden layers of 400 and 300 ReLU units, lr 1e-3, discount 0.99, batch 100, squared TD
