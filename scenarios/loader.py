@@ -70,7 +70,7 @@ def _field_path(loc: tuple[Any, ...]) -> str:
     return "".join(parts) or "(top level)"
 
 
-def _describe(err: ErrorDetails) -> str:
+def describe_error(err: ErrorDetails) -> str:
     loc = tuple(x for x in err["loc"] if not (isinstance(x, str) and x.startswith("function-")))
     msg = err["msg"].removeprefix("Value error, ")
     typ = err["type"]
@@ -101,7 +101,7 @@ def scenario_from_dict(
     except RecursionError:
         raise ScenarioError(f"{source}: invalid scenario: nested too deeply") from None
     except ValidationError as exc:
-        lines = [_describe(e) for e in exc.errors()]
+        lines = [describe_error(e) for e in exc.errors()]
         raise ScenarioError(f"{source}: invalid scenario\n  " + "\n  ".join(lines)) from None
 
 

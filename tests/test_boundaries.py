@@ -297,3 +297,21 @@ def test_no_import_cycles() -> None:
     cycles = import_cycles(graph)
     described = [", ".join(f"{m} imports {sorted(graph[m] & set(c))}" for m in c) for c in cycles]
     assert not cycles, "import cycles: " + "; ".join(described)
+
+
+def test_ray_is_imported_by_the_experiment_driver_alone() -> None:
+    """Ray Tune schedules experiments (uasnet.experiment.driver); nothing else of ours
+    imports it."""
+    importers = {
+        module_name(p) for p in SOURCES if any(n.split(".")[0] == "ray" for n in imports_of(p))
+    }
+    assert importers == {"uasnet.experiment.driver"}
+
+
+def test_experiment_check_loads_no_ray() -> None:
+    mods = loaded_modules(
+        "import contextlib, io\nfrom uasnet.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    assert main(['experiment', 'check', 'experiments/ch4_clip.yaml']) == 0\n"
+    )
+    assert "ray" not in {m.split(".")[0] for m in mods}

@@ -19,6 +19,7 @@ from scenarios.errors import UserError
 from uasnet.commands import (
     companion,
     evaluate,
+    experiment,
     export,
     mission,
     radio,
@@ -59,6 +60,15 @@ def build_parser() -> argparse.ArgumentParser:
     ex = sub.add_parser("export", help="a training run's policy as an ONNX file")
     export.add_arguments(ex)
     ex.set_defaults(func=export.run)
+
+    xp = sub.add_parser("experiment", help="grids of trainings and evaluations on Ray Tune")
+    xp_sub = xp.add_subparsers(dest="experiment_command", required=True, metavar="ACTION")
+    xrun = xp_sub.add_parser("run", help="run an experiment file's grid (resumable), draw it")
+    experiment.add_run_arguments(xrun)
+    xrun.set_defaults(func=experiment.run_run)
+    xcheck = xp_sub.add_parser("check", help="validate an experiment file and list its trials")
+    experiment.add_check_arguments(xcheck)
+    xcheck.set_defaults(func=experiment.run_check)
 
     mi = sub.add_parser("mission", help="SITL missions")
     mi_sub = mi.add_subparsers(dest="mission_command", required=True, metavar="ACTION")

@@ -178,6 +178,17 @@ def make_config(algo: Algorithm, overrides: dict[str, Any], source: str) -> Any:
         raise UserError(f"{source}: {exc}") from None
 
 
+def check_fits(algo: Algorithm, scenario: Scenario, config: Any, source: str) -> None:
+    """A UserError naming `source` when `config` cannot learn on `scenario` (e.g. more sensors
+    than a fixed network input)."""
+    check = getattr(algo.learner_type, "check_fits", None)
+    if check is not None:
+        try:
+            check(scenario, config)
+        except ValueError as exc:
+            raise UserError(f"{source}: {exc}") from None
+
+
 def read_config_file(path: str | Path) -> dict[str, Any]:
     import yaml
 
@@ -407,35 +418,58 @@ def train(
         algo = algorithm(algo_name, scenario)
         overrides = read_config_file(config_path) if config_path else {}
         cfg = make_config(algo, overrides, config_path or algo.name)
-        check = getattr(algo.learner_type, "check_fits", None)
-        if check is not None:
-            try:
-                check(scenario, cfg)
-            except ValueError as exc:
-                raise UserError(f"{config_path or algo.name}: {exc}") from None
+        check_fits(algo, scenario, cfg, config_path or algo.name)
         n = episodes if episodes is not None else 200
         if not 1 <= n <= 1_000_000:
             raise UserError(f"--episodes must be in 1..1000000, got {n}")
         spec = RunSpec(algo.name, cfg, seed if seed is not None else 0, n, "", scenario)
         spec.device = resolve_device(device)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        write_json(
-            run_dir / "config.json",
-            {
-                **spec.settings(),
-                "device": device,
-                "scenario": scenario.model_dump(mode="json"),
-                "scenario_hash": scenario_hash(scenario),
-                "config_hash": spec.config_hash,
-                "config_docs": dqn.config_docs(algo.config_type),
-                "command": (
-                    f"uasnet train {scenario_path} --algo {algo.name} --episodes {n} "
-                    f"--seed {spec.seed}" + (f" --config {config_path}" if config_path else "")
-                ),
-                "versions": versions(),
-            },
+        command = (
+            f"uasnet train {scenario_path} --algo {algo.name} --episodes {n} "
+            f"--seed {spec.seed}" + (f" --config {config_path}" if config_path else "")
         )
+        _start_run(spec, run_dir, device, command)
     return _run(spec, run_dir, resume, progress)
+
+
+def _start_run(spec: RunSpec, run_dir: Path, device_asked: str, command: str) -> None:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_json(
+        run_dir / "config.json",
+        {
+            **spec.settings(),
+            "device": device_asked,
+            "scenario": spec.scenario.model_dump(mode="json"),
+            "scenario_hash": scenario_hash(spec.scenario),
+            "config_hash": spec.config_hash,
+            "config_docs": dqn.config_docs(type(spec.config)),
+            "command": command,
+            "versions": versions(),
+        },
+    )
+
+
+def train_spec(spec: RunSpec, run_dir: str | Path, command: str, progress: bool = False) -> Path:
+    """Train `spec` in `run_dir`, or resume it there (a run folder of this very spec), or
+    return its policy when it is finished; for callers that build the scenario themselves
+    (`uasnet experiment run`). `spec.device` is what was asked: auto, cpu or cuda."""
+    run_dir = Path(run_dir)
+    asked = spec.device
+    spec.device = resolve_device(asked)
+    if (run_dir / "config.json").is_file():
+        recorded = read_run(run_dir)
+        if (recorded.config_hash, scenario_hash(recorded.scenario)) != (
+            spec.config_hash,
+            scenario_hash(spec.scenario),
+        ):
+            raise UserError(f"{run_dir}: holds a training run of another configuration")
+        if (run_dir / "policy.onnx").is_file() and max(_checkpoints(run_dir), default=-1) >= (
+            spec.episodes
+        ):
+            return run_dir / "policy.onnx"
+        return _run(spec, run_dir, True, progress)
+    _start_run(spec, run_dir, asked, command)
+    return _run(spec, run_dir, False, progress)
 
 
 def _run(spec: RunSpec, run_dir: Path, resume: bool, progress: bool) -> Path:

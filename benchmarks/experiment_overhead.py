@@ -1,0 +1,117 @@
+"""The experiment runner's overhead (issue 12), all in one run on the same machine:
+
+- back_to_back_s: the grid's trials (training + evaluation) run one after another in this
+  process with one torch thread (what a Ray worker of one CPU gets): the baseline;
+- ray_1cpu_s: `uasnet experiment run` of the same grid on a local Ray instance of 1 CPU,
+  from a fresh store (Ray start, scheduling, the trials, aggregation, figure);
+- ray_2cpu_s: the same on 2 CPUs.
+
+overhead = ray_1cpu_s / back_to_back_s - 1 (target: at most 0.05 on a 16-trial grid);
+speedup_2cpu = ray_1cpu_s / ray_2cpu_s (target: near 2).
+
+The grid: a demo scenario cut to `--frames` frames, `--sensors` sensor counts x 2 learners
+(MADRL-SA, DRL-SA) x 2 seeds = 16 trials of `--episodes` training episodes each.
+
+    python benchmarks/experiment_overhead.py [--episodes 64] [--frames 60] [--out out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sitl_common import emit, environment  # noqa: E402
+
+
+def grid(folder: Path, episodes: int, frames: int) -> Path:
+    data = {
+        "name": "overhead",
+        "claim": "none: the runner's overhead",
+        "thesis": "none",
+        "scenario": "demo",
+        "overrides": {"time.duration_s": frames},
+        "sweep": {"sensors.count": [10, 20, 30, 40]},
+        "policies": [
+            {"name": "madrl_sa", "algo": "madrl_sa", "episodes": episodes,
+             "config": {"num_envs": 4, "checkpoint_every": 16}},
+            {"name": "drl_sa", "algo": "drl_sa", "episodes": episodes,
+             "config": {"num_envs": 4, "checkpoint_every": 16}},
+        ],
+        "seeds": [0, 1],
+        "evaluation": {"episodes": 4},
+        "figure": {"kind": "line", "x": "sensors.count", "y": "packet_loss"},
+    }  # fmt: skip
+    path = folder / "overhead.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def back_to_back(path: Path, store: Path) -> float:
+    import torch
+
+    from uasnet.experiment.grid import plan
+    from uasnet.experiment.trial import run_trial, write_trial
+
+    torch.set_num_threads(1)
+    p = plan(path)
+    t0 = time.perf_counter()
+    for t in p.trials:
+        write_trial(store / t.key, t.record)
+        run_trial(store / t.key)
+    return time.perf_counter() - t0
+
+
+def on_ray(path: Path, out: Path, cpus: int) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-m", "uasnet", "experiment", "run", str(path), "--out", str(out),
+         "--cpus", str(cpus)],
+        cwd=ROOT, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--episodes", type=int, default=64)
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--out")
+    args = ap.parse_args()
+    folder = Path(tempfile.mkdtemp(prefix="uasnet-overhead-"))
+    try:
+        path = grid(folder, args.episodes, args.frames)
+        seq = back_to_back(path, folder / "sequential")
+        ray1 = on_ray(path, folder / "ray1", 1)
+        ray2 = on_ray(path, folder / "ray2", 2)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    emit(
+        {
+            "benchmark": "experiment_overhead",
+            "trials": 16,
+            "train_episodes": args.episodes,
+            "frames": args.frames,
+            "back_to_back_s": round(seq, 2),
+            "ray_1cpu_s": round(ray1, 2),
+            "ray_2cpu_s": round(ray2, 2),
+            "overhead": round(ray1 / seq - 1, 4),
+            "overhead_target": 0.05,
+            "speedup_2cpu": round(ray1 / ray2, 3),
+            "environment": environment(),
+        },
+        args.out,
+    )
+
+
+if __name__ == "__main__":
+    main()
