@@ -12,7 +12,7 @@ speedup_2cpu = ray_1cpu_s / ray_2cpu_s (target: near 2).
 The grid: a demo scenario cut to `--frames` frames, `--sensors` sensor counts x 2 learners
 (MADRL-SA, DRL-SA) x 2 seeds = 16 trials of `--episodes` training episodes each.
 
-    python benchmarks/experiment_overhead.py [--episodes 64] [--frames 60] [--out out.json]
+    python benchmarks/experiment_overhead.py [--episodes 32] [--frames 40] [--out out.json]
 """
 
 from __future__ import annotations
@@ -83,8 +83,8 @@ def on_ray(path: Path, out: Path, cpus: int) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--episodes", type=int, default=64)
-    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--episodes", type=int, default=32)
+    ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--out")
     args = ap.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="uasnet-overhead-"))

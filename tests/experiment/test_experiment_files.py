@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import torch
 
 from tests.experiment.conftest import tiny_experiment, write_experiment
 from tests.harness.paths import ROOT
@@ -100,10 +101,24 @@ def test_run_arguments_are_checked(tmp_path: Path, capsys: pytest.CaptureFixture
         (["--cpus", "0"], "--cpus must be at least 1"),
         (["--max-concurrent", "0"], "--max-concurrent must be at least 1"),
         (["--address", "auto", "--cpus", "2"], "--cpus sizes a local Ray instance"),
+        (["--address", "cluster"], "--address cluster: expected auto, HOST:PORT or ray://"),
+        (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster answers there"),
+        (["--address", "ray://127.0.0.1:1"], "no Ray cluster answers there"),
+        (["--cpus-per-trial", "0"], "--cpus-per-trial must be > 0"),
     ]:
         assert main(["experiment", "run", str(path), "--out", str(tmp_path / "o"), *args]) == 2
         assert message in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has a GPU")
+def test_a_gpu_share_without_a_gpu_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = write_experiment(tmp_path, tiny_experiment())
+    assert main(["experiment", "run", str(path), "--out", str(tmp_path / "o"),
+                 "--gpus-per-trial", "0.5"]) == 2  # fmt: skip
+    assert "--gpus-per-trial 0.5: this machine has no CUDA GPU" in capsys.readouterr().err
 
 
 def test_trial_keys_name_what_a_result_depends_on(tmp_path: Path) -> None:
@@ -128,8 +143,10 @@ def test_trial_keys_name_what_a_result_depends_on(tmp_path: Path) -> None:
     scaled = plan(base.path, budget_scale=0.5)
     learned = [t for t in scaled.trials if t.seed is not None]
     assert {t.record["train_episodes"] for t in learned} == {16}
-    assert {t.record["evaluation"]["episodes"] for t in scaled.trials} == {2}
-    assert not {t.key for t in scaled.trials} & set(keys.values())
+    assert {t.record["evaluation"]["episodes"] for t in scaled.trials} == {4}
+    assert not {t.key for t in learned} & set(keys.values())
+    heuristics = {t.key for t in scaled.trials if t.seed is None}
+    assert heuristics <= set(keys.values())  # nothing of theirs was reduced
     seeds = plan(write_experiment(tmp_path / "d", tiny_experiment(seeds=[0, 1])))
     assert len({t.key for t in seeds.trials}) == 6
     first = plan(seeds.path, max_seeds=1)  # a quick look: its trials are the full run's

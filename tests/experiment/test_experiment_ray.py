@@ -177,7 +177,7 @@ def test_the_resumed_run_writes_results_summary_and_figure(
     }  # fmt: skip
     assert {row["budget_scale"] for row in rows} == {"0.5"}
     assert {row["train_episodes"] for row in rows if row["policy"] == "madrl_sa"} == {"16"}
-    assert {row["eval_episodes"] for row in rows} == {"2"}
+    assert {row["eval_episodes"] for row in rows} == {"4"}
     for row in rows:
         assert float(row["packet_loss"]) == pytest.approx(
             float(row["fading"]) + float(row["overflow"])
@@ -242,3 +242,16 @@ def test_a_finished_experiment_is_reused_without_ray(
     assert sorted(p.name for p in (out / "ray_results").iterdir()) == tune_runs
     assert len(list(csv.DictReader((out / "results.csv").open()))) == 4
     assert "ray" not in sys.modules  # nothing left to run: Ray is not even imported
+
+
+def test_the_claims_table_rows_state_thesis_measured_and_budget(
+    killed_and_resumed: dict[str, Any],
+) -> None:
+    import runpy
+
+    claims = runpy.run_path(str(ROOT / "experiments" / "claims_table.py"))
+    summary = json.loads((killed_and_resumed["out"] / "summary.json").read_text())
+    change = summary["checks"][0]["measured_change_pct"]
+    (row,) = claims["rows"](killed_and_resumed["out"])
+    assert row.startswith("| tiny | MADRL-SA against CHSA at J=20 | -40 % | ")
+    assert f"| {change:+.0f} % |" in row and row.endswith("| x0.5 |")

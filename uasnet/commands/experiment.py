@@ -11,8 +11,8 @@ from pathlib import Path
 def _budget(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--budget-scale", type=float, default=1.0, metavar="F",
-        help="multiply every training and evaluation episode count by F (a quick look; "
-        "recorded in the results)",
+        help="multiply every training episode budget by F (a quick look; the evaluation keeps "
+        "its episodes; recorded in the results)",
     )  # fmt: skip
     p.add_argument(
         "--max-seeds", type=int, metavar="K",
@@ -92,7 +92,18 @@ def run_run(args: argparse.Namespace) -> int:
             "pip install -c constraints.txt -e '.[experiments]'"
         )
     from uasnet.experiment.aggregate import aggregate
-    from uasnet.experiment.driver import RaySettings, run_trials
+    from uasnet.experiment.driver import RaySettings, check_reachable, run_trials
+
+    if args.address is not None:
+        check_reachable(args.address)
+    elif args.gpus_per_trial > 0:
+        import torch
+
+        if not torch.cuda.is_available():
+            raise UserError(
+                f"--gpus-per-trial {args.gpus_per_trial:g}: this machine has no CUDA GPU for "
+                "the local Ray instance (leave it out to train on the CPUs)"
+            )
 
     store = Path(args.store) if args.store else out / "trials"
     settings = RaySettings(

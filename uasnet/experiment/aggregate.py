@@ -143,7 +143,7 @@ def summary_markdown(
     if plan.reduced:
         cut = []
         if plan.budget_scale != 1.0:
-            cut.append(f"x{plan.budget_scale:g} of the file's episodes (training and evaluation)")
+            cut.append(f"x{plan.budget_scale:g} of the file's training episodes")
         if plan.seeds != ex.seeds:
             cut.append(f"training seeds {plan.seeds} of {ex.seeds}")
         lines += [f"**Reduced budget: {'; '.join(cut)}. Not the full experiment.**", ""]

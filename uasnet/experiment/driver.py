@@ -84,6 +84,28 @@ def _console_to(log_path: Path) -> Iterator[tuple[IO[str], IO[str]]]:
             err.close()
 
 
+CONNECT_TIMEOUT_S = 10.0
+
+
+def check_reachable(address: str) -> None:
+    """A clear error, not Ray's minutes of retries, when nothing listens at a HOST:PORT (or
+    ray://HOST:PORT) address; `auto` is left to Ray, which looks for a cluster on this node."""
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        if address != "auto":
+            raise UserError(f"--address {address}: expected auto, HOST:PORT or ray://HOST:PORT")
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise UserError(
+            f"--address {address}: no Ray cluster answers there ({exc.strerror or exc}); start "
+            "one with `ray start --head`, or leave --address out for a local instance"
+        ) from None
+
+
 def shown_metric(plan: Plan) -> str:
     """The metric of a finished trial's console line: the figure's, or the problem's main
     one when the figure plots training curves."""
@@ -104,6 +126,18 @@ def _ray_trials(plan: Plan, store: Path, settings: RaySettings, out: Path, conso
     import ray
     from ray import tune
 
+    device = "cuda" if settings.gpus_per_trial > 0 else "cpu"
+    try:
+        ray.init(
+            address=settings.address or "local",
+            num_cpus=settings.cpus if settings.address is None else None,
+            include_dashboard=False,
+            log_to_driver=False,
+            logging_level=logging.ERROR,
+        )
+    except Exception as exc:  # Ray raises ConnectionError, RuntimeError, ValueError here
+        where = f"--address {settings.address}" if settings.address else "a local Ray instance"
+        raise UserError(f"{where}: Ray did not start ({type(exc).__name__}: {exc})") from None
     todo = {t.key: t for t in plan.trials if finished(store / t.key) is None}
     by_dir = {str((store / k).resolve()): t for k, t in todo.items()}
     bar_total = len({t.key for t in plan.trials})
@@ -148,14 +182,6 @@ def _ray_trials(plan: Plan, store: Path, settings: RaySettings, out: Path, conso
          "stdout": stdout, "failures": failures, "log": out / "ray.log"}
     )  # fmt: skip
 
-    device = "cuda" if settings.gpus_per_trial > 0 else "cpu"
-    ray.init(
-        address=settings.address or "local",
-        num_cpus=settings.cpus if settings.address is None else None,
-        include_dashboard=False,
-        log_to_driver=False,
-        logging_level=logging.ERROR,
-    )
     try:
         resources = {"cpu": settings.cpus_per_trial, "gpu": settings.gpus_per_trial}
         tuner = tune.Tuner(

@@ -125,8 +125,9 @@ def _trajectories(plan: Plan, store: Path, entries: list[dict[str, Any]], target
         dt = scenario.time.dt_frame_s
         speed = np.linalg.norm(np.diff(positions[:, :, :2], axis=0), axis=-1) / dt
         t = np.arange(speed.shape[0]) * dt
+        colours = plt.cm.tab20(np.linspace(0, 1, max(speed.shape[1], 2)))  # as the tracks
         for i in range(speed.shape[1]):
-            axes[1][k].plot(t, speed[:, i], lw=0.8)
+            axes[1][k].plot(t, speed[:, i], lw=0.8, color=colours[i])
         axes[1][k].set_xlabel("time (s)")
         axes[1][k].set_ylabel("horizontal speed (m/s)")
         axes[1][k].grid(alpha=0.3)

@@ -158,7 +158,7 @@ def plan(path: str | Path, budget_scale: float = 1.0, max_seeds: int | None = No
     if n_trials > MAX_TRIALS:
         raise ExperimentError(f"{path}: {n_trials} trials, more than {MAX_TRIALS}")
     evaluation = {
-        "episodes": scaled(experiment.evaluation.episodes, budget_scale),
+        "episodes": experiment.evaluation.episodes,
         "seed": experiment.evaluation.seed,
     }
     trials: list[Trial] = []

@@ -50,9 +50,15 @@ def read_json(path: Path) -> dict[str, Any]:
 
 
 def write_trial(trial_dir: Path, record: dict[str, Any]) -> None:
-    """trial.json, unless the folder holds it already (it is the same: the key says so)."""
-    if not (trial_dir / TRIAL).is_file():
-        write_json(trial_dir / TRIAL, record)
+    """trial.json, unless the folder holds it already (a damaged one is written anew: the
+    key determines what it holds)."""
+    path = trial_dir / TRIAL
+    try:
+        if json.loads(path.read_text(encoding="utf-8")) == json.loads(json.dumps(record)):
+            return
+    except (OSError, ValueError):
+        pass
+    write_json(path, record)
 
 
 def finished(trial_dir: Path) -> dict[str, Any] | None:
