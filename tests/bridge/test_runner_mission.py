@@ -55,7 +55,11 @@ def short_demo(problem: str = "packet_loss") -> Scenario:
     ("problem", "policy"),
     # the AoI problem's lockstep companions fly in the default suite in
     # tests/bridge/test_mission_lockstep.py (the recurrent MF-HPPO file)
-    [("packet_loss", "lqca"), pytest.param("aoi", "max_aoi", marks=pytest.mark.slow)],
+    [
+        # the default suite flies the same runner loop in tests/bridge/test_mission_run.py
+        pytest.param("packet_loss", "lqca", marks=pytest.mark.slow),
+        pytest.param("aoi", "max_aoi", marks=pytest.mark.slow),
+    ],
 )
 def test_companions_fly_a_short_mission(tmp_path: Path, problem: str, policy: str) -> None:
     sc = short_demo(problem)

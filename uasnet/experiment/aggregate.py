@@ -64,6 +64,14 @@ def cells(plan: Plan, store: Path) -> list[dict[str, Any]]:
     return entries
 
 
+def spread_values(entry: dict[str, Any], metric: str) -> list[float]:
+    """What a cell's ± is over: its training seeds' means, or, for a heuristic or a single
+    seed, its evaluation episodes."""
+    if entry["learned"] and len(entry["seeds"]) > 1:
+        return list(entry["per_seed"][metric])
+    return list(entry["per_episode"][metric])
+
+
 def mean_sd(values: list[float]) -> tuple[float, float]:
     v = np.asarray(values, dtype=float)
     return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0
@@ -156,7 +164,7 @@ def summary_markdown(
         f"{ex.evaluation.seed}.",
         "",
         "Mean ± sd over training seeds of each seed's mean over the evaluation episodes; a "
-        "heuristic (one trial) shows ± sd over its evaluation episodes.",
+        "heuristic, or a learner with one seed, shows ± sd over its evaluation episodes.",
         "",
     ]
     metrics = PROBLEM_METRICS[plan.problem.value]
@@ -165,8 +173,7 @@ def summary_markdown(
     for e in entries:
         cells = []
         for m in metrics:
-            source = e["per_seed"][m] if e["learned"] else e["per_episode"][m]
-            mu, sd = mean_sd(source)
+            mu, sd = mean_sd(spread_values(e, m))
             cells.append(f"{mu:.2f} ± {sd:.2f}")
         fields = [str(e["cell"][f]) for f in [*plan.sweep_fields, POLICY_FIELD]]
         n = str(len(e["seeds"])) if e["learned"] else "-"

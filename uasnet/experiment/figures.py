@@ -17,7 +17,7 @@ from policies.learners.curves import moving_average
 from policies.plots import draw_trajectories
 from scenarios.files import atomic_path
 from scenarios.loader import scenario_from_dict
-from uasnet.experiment.aggregate import mean_sd
+from uasnet.experiment.aggregate import mean_sd, spread_values
 from uasnet.experiment.grid import Plan
 from uasnet.experiment.trial import TRIAL, read_json
 
@@ -63,8 +63,7 @@ def _line(plan: Plan, entries: list[dict[str, Any]], target: Path) -> Path:
     assert x_field is not None
     series: dict[str, list[tuple[Any, float, float]]] = {}
     for e in entries:
-        values = e["per_seed"][y] if e["learned"] else e["per_episode"][y]
-        mu, sd = mean_sd(values)
+        mu, sd = mean_sd(spread_values(e, y))
         series.setdefault(_series_label(plan, e["cell"]), []).append((e["cell"][x_field], mu, sd))
     fig, ax = plt.subplots(figsize=(7, 4.4))
     for label, points in series.items():
