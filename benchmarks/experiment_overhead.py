@@ -91,8 +91,11 @@ def main() -> None:
     try:
         path = grid(folder, args.episodes, args.frames)
         seq = back_to_back(path, folder / "sequential")
+        print(f"back to back: {seq:.1f} s", file=sys.stderr, flush=True)
         ray1 = on_ray(path, folder / "ray1", 1)
+        print(f"ray, 1 CPU: {ray1:.1f} s", file=sys.stderr, flush=True)
         ray2 = on_ray(path, folder / "ray2", 2)
+        print(f"ray, 2 CPUs: {ray2:.1f} s", file=sys.stderr, flush=True)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     emit(
