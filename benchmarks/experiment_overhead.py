@@ -1,7 +1,8 @@
 """The experiment runner's overhead (issue 12), all in one run on the same machine:
 
-- back_to_back_s: the grid's trials (training + evaluation) run one after another in this
-  process with one torch thread (what a Ray worker of one CPU gets): the baseline;
+- back_to_back_s: the grid's trials (training + evaluation) run one after another in one
+  process with the threads a Ray worker of one CPU gets (one torch thread, OMP_NUM_THREADS=1,
+  which Ray sets in its workers): the baseline;
 - ray_1cpu_s: `uasnet experiment run` of the same grid on a local Ray instance of 1 CPU,
   from a fresh store (Ray start, scheduling, the trials, aggregation, figure);
 - ray_2cpu_s: the same on 2 CPUs.
@@ -18,6 +19,7 @@ The grid: a demo scenario cut to `--frames` frames, `--sensors` sensor counts x 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import subprocess
 import sys
@@ -57,6 +59,16 @@ def grid(folder: Path, episodes: int, frames: int) -> Path:
 
 
 def back_to_back(path: Path, store: Path) -> float:
+    """The grid's trials one after another in a child process with a Ray worker's threads."""
+    child = subprocess.run(
+        [sys.executable, __file__, "--back-to-back", str(path), str(store)],
+        cwd=ROOT, check=True, capture_output=True, text=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )  # fmt: skip
+    return float(child.stdout.strip().splitlines()[-1])
+
+
+def _run_back_to_back(path: Path, store: Path) -> float:
     import torch
 
     from uasnet.experiment.grid import plan
@@ -86,7 +98,11 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=32)
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--out")
+    ap.add_argument("--back-to-back", nargs=2, metavar=("GRID", "STORE"), help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.back_to_back:
+        print(_run_back_to_back(Path(args.back_to_back[0]), Path(args.back_to_back[1])))
+        return
     folder = Path(tempfile.mkdtemp(prefix="uasnet-overhead-"))
     try:
         path = grid(folder, args.episodes, args.frames)
