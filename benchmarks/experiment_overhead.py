@@ -10,6 +10,15 @@
 overhead = ray_1cpu_s / back_to_back_s - 1 (target: at most 0.05 on a 16-trial grid);
 speedup_2cpu = ray_1cpu_s / ray_2cpu_s (target: near 2).
 
+This machine's speed drifts by tens of percent over the minutes between the parts, so each
+part's trial work is also summed from the trials' own result.json (`trial_wall_s`, timed
+inside the process that ran the trial). Within one part that cancels the drift:
+runner_overhead_1cpu = ray_1cpu_s / (its trials' sum) - 1 is the runner's own share (Ray
+start, scheduling, aggregation, figure); trial_speed_ray_vs_back_to_back = (back-to-back
+trials' sum) / (1-CPU trials' sum) shows how fast the same work ran in each part (1: as fast);
+busy_2cpu = (2-CPU trials' sum) / (2 x ray_2cpu_s) is the share of the two CPUs' time spent
+in trials.
+
 The grid: a demo scenario cut to `--frames` frames, `--sensors` sensor counts x 2 learners
 (MADRL-SA, DRL-SA) x 2 seeds = 16 trials of `--episodes` training episodes each.
 
@@ -19,6 +28,7 @@ The grid: a demo scenario cut to `--frames` frames, `--sensors` sensor counts x 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import subprocess
@@ -83,6 +93,14 @@ def _run_back_to_back(path: Path, store: Path) -> float:
     return time.perf_counter() - t0
 
 
+def trials_s(store: Path) -> float:
+    """The trials' own wall times (result.json's trial_wall_s), summed."""
+    return sum(
+        json.loads(r.read_text(encoding="utf-8"))["trial_wall_s"]
+        for r in store.glob("*/result.json")
+    )
+
+
 def on_ray(path: Path, out: Path, cpus: int) -> float:
     t0 = time.perf_counter()
     subprocess.run(
@@ -112,6 +130,9 @@ def main() -> None:
         print(f"ray, 1 CPU: {ray1:.1f} s", file=sys.stderr, flush=True)
         ray2 = on_ray(path, folder / "ray2", 2)
         print(f"ray, 2 CPUs: {ray2:.1f} s", file=sys.stderr, flush=True)
+        seq_trials = trials_s(folder / "sequential")
+        ray1_trials = trials_s(folder / "ray1" / "trials")
+        ray2_trials = trials_s(folder / "ray2" / "trials")
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     emit(
@@ -126,6 +147,13 @@ def main() -> None:
             "overhead": round(ray1 / seq - 1, 4),
             "overhead_target": 0.05,
             "speedup_2cpu": round(ray1 / ray2, 3),
+            "back_to_back_trials_s": round(seq_trials, 2),
+            "ray_1cpu_trials_s": round(ray1_trials, 2),
+            "ray_2cpu_trials_s": round(ray2_trials, 2),
+            "runner_overhead_1cpu": round(ray1 / ray1_trials - 1, 4),
+            "runner_fixed_s": round(ray1 - ray1_trials, 2),
+            "trial_speed_ray_vs_back_to_back": round(seq_trials / ray1_trials, 3),
+            "busy_2cpu": round(ray2_trials / (2 * ray2), 3),
             "environment": environment(),
         },
         args.out,

@@ -1,8 +1,7 @@
 """Load and validate scenario files with messages a user can act on.
 
-A scenario file is YAML read with a safe loader that also refuses aliases (`*name`: a
-billion-laughs file would expand without bound), files over MAX_SCENARIO_BYTES and nesting
-deeper than MAX_DEPTH; every CSV file it names is read and checked too
+A scenario file is YAML read by scenarios.yaml_file (a safe loader that also refuses aliases
+and deep nesting) up to MAX_SCENARIO_BYTES; every CSV file it names is read and checked too
 (scenarios.point_files), so a file that loads runs.
 """
 
@@ -18,46 +17,12 @@ from pydantic_core import ErrorDetails
 from scenarios.errors import ScenarioError
 from scenarios.point_files import check_point_files
 from scenarios.schema import Scenario
+from scenarios.yaml_file import parse_yaml, read_yaml_file
+
+__all__ = ["describe_error", "dump_resolved", "load_scenario", "parse_yaml", "scenario_from_dict"]
 
 SHIPPED_DIR = Path(__file__).resolve().parent
 MAX_SCENARIO_BYTES = 1024 * 1024
-MAX_DEPTH = 32
-"""Deepest nesting of mappings and lists a scenario file may have (the schema needs 4)."""
-
-
-class _ScenarioYamlLoader(yaml.SafeLoader):
-    """yaml.SafeLoader without aliases and with a nesting limit."""
-
-    def __init__(self, stream: str) -> None:
-        super().__init__(stream)
-        self._depth = 0
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        if self.check_event(yaml.AliasEvent):
-            event = self.peek_event()
-            raise yaml.YAMLError(
-                f"at line {event.start_mark.line + 1}: aliases (*{event.anchor}) are not "
-                "allowed in scenario files; write the value out"
-            )
-        self._depth += 1
-        try:
-            if self._depth > MAX_DEPTH:
-                event = self.peek_event()
-                raise yaml.YAMLError(
-                    f"at line {event.start_mark.line + 1}: nested deeper than {MAX_DEPTH} levels"
-                )
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-
-
-def parse_yaml(text: str) -> Any:
-    """The document in `text`, parsed safely (no aliases, bounded depth)."""
-    loader = _ScenarioYamlLoader(text)
-    try:
-        return loader.get_single_data()
-    finally:
-        loader.dispose()
 
 
 def _field_path(loc: tuple[Any, ...]) -> str:
@@ -106,7 +71,7 @@ def scenario_from_dict(
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read a YAML scenario with yaml.safe_load and validate it.
+    """Read a YAML scenario (scenarios.yaml_file) and validate it.
 
     A bare name such as ``demo`` or ``demo.yaml`` that does not exist as a path
     is looked up among the shipped scenarios.
@@ -118,26 +83,14 @@ def load_scenario(path: str | Path) -> Scenario:
             p = shipped
         else:
             raise ScenarioError(f"{path}: scenario file not found")
-    if p.is_dir():
-        raise ScenarioError(f"{path}: is a folder, expected a YAML scenario file")
-    try:
-        if p.stat().st_size > MAX_SCENARIO_BYTES:
-            raise ScenarioError(
-                f"{path}: larger than {MAX_SCENARIO_BYTES >> 10} KiB; a scenario file is a few "
-                "hundred bytes (sensor and waypoint lists go in a CSV file it names)"
-            )
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
-    try:
-        data = parse_yaml(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ScenarioError(f"{path}: not valid YAML{where}: {problem}") from None
+    data = read_yaml_file(
+        p,
+        "scenario file",
+        MAX_SCENARIO_BYTES,
+        ScenarioError,
+        "; a scenario file is a few hundred bytes (sensor and waypoint lists go in a CSV file "
+        "it names)",
+    )
     scenario = scenario_from_dict(data, source=str(path), source_dir=p.resolve().parent)
     check_point_files(scenario)
     return scenario

@@ -83,7 +83,8 @@ COMPANION_CLOSURE = {
     "policies.runtime.features", "policies.runtime.loader", "policies.runtime.onnx_policy",
     "policies.runtime.protocol",
     "scenarios", "scenarios.errors", "scenarios.loader", "scenarios.point_files",
-    "scenarios.schema", "sitl", "sitl.model", "sitl.model.arrays", "sitl.model.channel",
+    "scenarios.schema", "scenarios.yaml_file", "sitl", "sitl.model", "sitl.model.arrays",
+    "sitl.model.channel",
     "sitl.model.geodesy", "sitl.model.guidance", "sitl.model.interface", "sitl.model.seeds",
     "sitl.model.trajectories", "sitl.model.vehicle",
 }  # fmt: skip
@@ -190,7 +191,8 @@ def test_scenario_check_loads_nothing_heavy() -> None:
     assert not heavy, f"`uasnet scenario check` loads {sorted(heavy)}"
     assert not {m for m in mods if m == "sitl" or m.startswith("sitl.")}, "it loads the SITL"
     assert ours(mods) <= {"scenarios", "scenarios.errors", "scenarios.loader",
-                          "scenarios.point_files", "scenarios.schema", "uasnet", "uasnet.cli",
+                          "scenarios.point_files", "scenarios.schema", "scenarios.yaml_file",
+                          "uasnet", "uasnet.cli",
                           "uasnet.commands", "policies", "policies.runtime",
                           "policies.runtime.catalogue"} | {
         m for m in mods if m.startswith("uasnet.commands.")
@@ -200,7 +202,7 @@ def test_scenario_check_loads_nothing_heavy() -> None:
 def test_building_the_parser_loads_none_of_the_work() -> None:
     mods = loaded_modules("from uasnet.cli import build_parser\nbuild_parser()")
     assert ours(mods) - {"scenarios", "scenarios.errors", "scenarios.loader",
-                         "scenarios.point_files", "scenarios.schema"} <= {
+                         "scenarios.point_files", "scenarios.schema", "scenarios.yaml_file"} <= {
         m for m in mods if m == "uasnet" or m.startswith(("uasnet.cli", "uasnet.commands"))
     }  # fmt: skip
 

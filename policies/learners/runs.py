@@ -40,8 +40,11 @@ from scenarios.errors import UserError
 from scenarios.files import atomic_path, versions, write_json, write_text
 from scenarios.loader import load_scenario, scenario_from_dict
 from scenarios.schema import Problem, Scenario
+from scenarios.yaml_file import read_yaml_file
 
 CHECKPOINT_FORMAT = "uasnet-checkpoint/1"
+MAX_CONFIG_BYTES = 256 * 1024
+"""Largest `--config FILE.yaml` read (a config is a few dozen fields)."""
 CHECKPOINT_RE = re.compile(r"^episode_(\d{6,})\.pt$")
 METRIC_FIELDS = (
     "episode", "episode_seed", "cost", "fading_loss", "overflow", "aoi_mean_s", "epsilon",
@@ -190,19 +193,7 @@ def check_fits(algo: Algorithm, scenario: Scenario, config: Any, source: str) ->
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:
-    import yaml
-
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise UserError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{path}: not UTF-8 text") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise UserError(f"{path}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    data = read_yaml_file(path, "config file", MAX_CONFIG_BYTES)
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -87,6 +87,9 @@ def test_an_algorithm_of_the_other_problem_is_refused(
         ("motion_speeds: [0.5, 2]\n", "motion_speeds must be 1 to 16 fractions of v_max"),
         ("- 1\n", "expected a mapping of config fields"),
         ("a: [\n", "not valid YAML"),
+        ("a: &x [1, 2]\nb: *x\n", "aliases (*x) are not allowed"),
+        ("n_step: " + "[" * 40 + "]" * 40 + "\n", "nested deeper than 32 levels"),
+        ("#" * (300 << 10) + "\n", "larger than 256 KiB"),
     ],
 )
 def test_bad_config_files_name_file_field_and_expectation(

@@ -114,7 +114,7 @@ def write_results_csv(plan: Plan, store: Path, target: Path) -> None:
     metrics = list(EPISODE_METRICS)
     head = ["experiment", "budget_scale", *plan.sweep_fields, POLICY_FIELD, "algo", "seed",
             "train_episodes", "eval_episodes", "eval_seed", *metrics, "train_wall_s",
-            "eval_wall_s", "trial"]  # fmt: skip
+            "eval_wall_s", "trial_wall_s", "trial"]  # fmt: skip
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(head)
@@ -133,6 +133,7 @@ def write_results_csv(plan: Plan, store: Path, target: Path) -> None:
                 *(f"{r['metrics'][m]:.6g}" for m in metrics),
                 r["train_wall_s"],
                 r["eval_wall_s"],
+                r.get("trial_wall_s", ""),
                 t.key,
             ]
         )

@@ -1,10 +1,11 @@
 """Experiment files: a grid of scenario variants x policies x training seeds, its evaluation
 and the figure it draws (docs/experiments.md).
 
-An experiment file is YAML read with the scenario loader's safe parser (no aliases, bounded
-depth) and validated here with pydantic (unknown fields are errors). Everything a run would
-trip over later is checked at load: every variant is a valid scenario, every policy exists
-and solves the scenario's problem, every learner config field exists and fits every variant.
+An experiment file is YAML read like a scenario file (scenarios.yaml_file: no aliases,
+bounded size and depth) and validated here with pydantic (unknown fields are errors).
+Everything a run would trip over later is checked at load: every variant is a valid scenario,
+every policy exists and solves the scenario's problem, every learner config field exists and
+fits every variant.
 """
 
 from __future__ import annotations
@@ -14,11 +15,11 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from scenarios.errors import UserError
-from scenarios.loader import describe_error, parse_yaml
+from scenarios.loader import describe_error
+from scenarios.yaml_file import read_yaml_file
 
 MAX_EXPERIMENT_BYTES = 256 * 1024
 MAX_TRIALS = 10_000
@@ -215,25 +216,7 @@ def apply_overrides(base: dict[str, Any], changes: dict[str, Any], where: str) -
 
 def read_experiment(path: str | Path) -> Experiment:
     """Parse and validate the experiment file at `path` (schema only: see grid.load)."""
-    p = Path(path)
-    if not p.is_file():
-        raise ExperimentError(f"{path}: experiment file not found")
-    try:
-        if p.stat().st_size > MAX_EXPERIMENT_BYTES:
-            raise ExperimentError(f"{path}: larger than {MAX_EXPERIMENT_BYTES >> 10} KiB")
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ExperimentError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise ExperimentError(f"{path}: not UTF-8 text") from None
-    try:
-        data = parse_yaml(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ExperimentError(
-            f"{path}: not valid YAML{where}: {getattr(exc, 'problem', None) or exc}"
-        ) from None
+    data = read_yaml_file(path, "experiment file", MAX_EXPERIMENT_BYTES, ExperimentError)
     if not isinstance(data, dict):
         raise ExperimentError(
             f"{path}: expected a mapping of experiment fields, got {type(data).__name__}"

@@ -119,6 +119,7 @@ def run_trial(trial_dir: str | Path, device: str = "cpu") -> dict[str, Any]:
 
     trial_dir = Path(trial_dir)
     with _locked(trial_dir):
+        started = time.monotonic()
         done = finished(trial_dir)
         if done is not None:
             return done
@@ -167,6 +168,7 @@ def run_trial(trial_dir: str | Path, device: str = "cpu") -> dict[str, Any]:
             "curve": curve,
             "train_wall_s": round(train_wall_s, 3),
             "eval_wall_s": round(eval_wall_s, 3),
+            "trial_wall_s": round(time.monotonic() - started, 3),
             "device": device,
             "versions": versions(),
         }
