@@ -101,7 +101,14 @@ def test_packet_loss_ordering_over_seeds(name: str, seed: int) -> None:
     assert lqca < chsa < rsa, (rsa, chsa, lqca)
 
 
-@pytest.mark.parametrize("name", ["mfhppo_paper", "mfhppo_normal", "mfhppo_square"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "mfhppo_paper",
+        pytest.param("mfhppo_normal", marks=pytest.mark.slow),  # the paper layout in make test
+        pytest.param("mfhppo_square", marks=pytest.mark.slow),
+    ],
+)
 def test_rstd_is_worst_on_aoi(name: str) -> None:
     rstd = _aoi(name, "rstd", 8, 5)
     others = {p: _aoi(name, p, 8, 5) for p in ("max_aoi", "max_aoi_hover")}

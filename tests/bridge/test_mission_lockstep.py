@@ -131,6 +131,7 @@ def test_lockstep_demo_mission_costs_equal_eval_in_all_120_frames(
     assert assert_mission_equals_eval(scen, out, policy, seed) > 500  # it did collect data
 
 
+@pytest.mark.slow  # test_mission_run.py kills a companion mid-mission in the default suite
 def test_lockstep_mission_goes_on_when_a_companion_dies(tmp_path: Path) -> None:
     """A companion killed mid-mission is dropped from the lockstep at once: time and the
     radio stop waiting for it, the others fly every frame, its vehicle's failsafe acts."""
