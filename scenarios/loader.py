@@ -17,9 +17,7 @@ from pydantic_core import ErrorDetails
 from scenarios.errors import ScenarioError
 from scenarios.point_files import check_point_files
 from scenarios.schema import Scenario
-from scenarios.yaml_file import parse_yaml, read_yaml_file
-
-__all__ = ["describe_error", "dump_resolved", "load_scenario", "parse_yaml", "scenario_from_dict"]
+from scenarios.yaml_file import read_yaml_file
 
 SHIPPED_DIR = Path(__file__).resolve().parent
 MAX_SCENARIO_BYTES = 1024 * 1024

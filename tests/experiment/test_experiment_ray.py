@@ -182,7 +182,7 @@ def test_the_resumed_run_writes_results_summary_and_figure(
         assert float(row["packet_loss"]) == pytest.approx(
             float(row["fading"]) + float(row["overflow"])
         )
-        assert float(row["trial_wall_s"]) > float(row["eval_wall_s"]) > 0
+        assert float(row["trial_wall_s"]) >= float(row["eval_wall_s"]) > 0  # it holds the eval
     summary = (out / "summary.md").read_text()
     assert "Reduced budget: x0.5" in summary and "| sensors.count | policy | seeds |" in summary
     assert "| MADRL-SA against CHSA at J=20 | packet_loss | -40.0 % |" in summary
