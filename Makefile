@@ -18,12 +18,16 @@ $(STAMP): pyproject.toml constraints.txt
 run: $(STAMP)
 	$(BIN)/uasnet mission run scenarios/demo.yaml --policy policies/trained/madrl_sa_demo.onnx --speedup 10 --out results/demo
 
-test: $(STAMP)
-	$(BIN)/python -m pytest
+# two worker processes (pytest-xdist), whole test files per worker: module fixtures run once
+# and each worker draws its UDP ports from its own window (tests/harness/ports.py)
+XDIST := -n 2 --dist loadfile
 
-# the inner loop: no slow, real-time or external-client tests (deterministic, one process)
+test: $(STAMP)
+	$(BIN)/python -m pytest $(XDIST)
+
+# the inner loop: no slow, real-time or external-client tests (deterministic)
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -m 'not slow and not realtime and not conformance'
+	$(BIN)/python -m pytest $(XDIST) -m 'not slow and not realtime and not conformance'
 
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -m ''

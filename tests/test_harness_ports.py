@@ -6,9 +6,18 @@ from __future__ import annotations
 import socket
 from pathlib import Path
 
+import pytest
+
 from scenarios.schema import PX4_API_LOCAL_OFFSET, PX4_GCS_LOCAL_OFFSET
 from tests.harness.mission import mission_command
-from tests.harness.ports import free_api_block, free_gcs_port, free_udp_block
+from tests.harness.ports import (
+    LOWEST,
+    ephemeral_low,
+    free_api_block,
+    free_gcs_port,
+    free_udp_block,
+    worker_window,
+)
 
 
 def test_offset_blocks_reserve_every_port_a_fleet_binds() -> None:
@@ -46,3 +55,31 @@ def test_a_block_is_bindable() -> None:
         for s in socks:
             s.close()
     assert base in taken and base + PX4_API_LOCAL_OFFSET + 1 in taken
+
+
+def test_xdist_workers_draw_from_disjoint_windows() -> None:
+    windows = [
+        worker_window(
+            20_000, 32_768, {"PYTEST_XDIST_WORKER": f"gw{i}", "PYTEST_XDIST_WORKER_COUNT": "2"}
+        )
+        for i in range(2)
+    ]
+    assert windows == [(20_000, 26_384), (26_384, 32_768)]
+    assert worker_window(20_000, 32_768, {}) == (20_000, 32_768)
+    with pytest.raises(RuntimeError, match="fewer workers"):
+        worker_window(
+            20_000, 32_768, {"PYTEST_XDIST_WORKER": "gw0", "PYTEST_XDIST_WORKER_COUNT": "16"}
+        )
+
+
+@pytest.mark.parametrize("worker", ["gw0", "gw1"])
+def test_a_workers_blocks_and_their_offsets_stay_in_its_window(
+    worker: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("PYTEST_XDIST_WORKER", worker)
+    monkeypatch.setenv("PYTEST_XDIST_WORKER_COUNT", "2")
+    low, high = worker_window(LOWEST, ephemeral_low())
+    for _ in range(100):
+        taken: set[int] = set()
+        free_api_block(3, taken), free_gcs_port(3, taken), free_udp_block(3, taken)
+        assert low <= min(taken) and max(taken) < high, (worker, low, high)
