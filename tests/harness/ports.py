@@ -45,10 +45,8 @@ def worker_window(low: int, high: int, environ: dict[str, str] | None = None) ->
     """The part [low, high) of the port range that this pytest-xdist worker draws from: all of
     it outside xdist, else the worker's own equal share."""
     env = os.environ if environ is None else environ
-    worker, count = (
-        env.get("PYTEST_XDIST_WORKER", ""),
-        int(env.get("PYTEST_XDIST_WORKER_COUNT", "1")),
-    )
+    worker = env.get("PYTEST_XDIST_WORKER", "")
+    count = int(env.get("PYTEST_XDIST_WORKER_COUNT", "1"))
     if count <= 1 or not worker.startswith("gw"):
         return low, high
     width = (high - low) // count
