@@ -7,7 +7,7 @@ Markdown and PNG.
 
     python experiments/learner_table.py demo --episodes 1000 --seeds 0,1,2 \
         --algos madrl_sa,madrl_sa_thesis,drl_sa --out results/madrl_sa_demo
-    python experiments/learner_table.py demo --ablation --episodes 300 --seeds 0 \
+    python experiments/learner_table.py demo --ablation --episodes 1000 --seeds 0,1,2 \
         --out results/madrl_sa_demo_ablation
     python experiments/learner_table.py aoi_demo --episodes 800 --seeds 0,1,2 \
         --algos mf_hppo,mf_hppo_no_lstm,ppo,madqn \
@@ -49,7 +49,7 @@ ABLATION: dict[Problem, dict[str, tuple[str, dict[str, Any]]]] = {
         "branching_head": ("madrl_sa", {"head": "branching"}),
         "no_double": ("madrl_sa", {"double_dqn": False}),
         "one_step": ("madrl_sa", {"n_step": 1}),
-        "shared_parameters": ("madrl_sa", {"share_parameters": True}),
+        "own_networks": ("madrl_sa", {"share_parameters": False}),
     },
     Problem.AOI: {
         "mf_hppo": ("mf_hppo", {}),
