@@ -2,8 +2,10 @@
 
 PX4 accepts OFFBOARD only once setpoints have arrived at > 2 Hz for > 1 s and
 leaves it (failsafe) when they stop for COM_OF_LOSS_T. So the session streams
-first (`warmup_s`), then sends DO_SET_MODE (custom main mode 6), retrying while
-the vehicle answers TEMPORARILY_REJECTED, and waits for the HEARTBEAT to show
+first (`warmup_s`), then sends DO_SET_MODE (custom main mode 6), retrying until
+`start_timeout_s` while the vehicle answers TEMPORARILY_REJECTED or not at all (a
+vehicle that runs behind our clock, e.g. a loaded SITL at a speed-up, may take longer
+than one command's wait to give its final answer), and waits for the HEARTBEAT to show
 OFFBOARD. The stream (`SetpointStream`, >= 10 Hz) is a handler the connection
 ticks, from the caller's waits or a background thread. A vehicle heartbeat
 timeout marks the session LINK_LOST; the vehicle leaving OFFBOARD on its own
@@ -20,7 +22,12 @@ from typing import TypedDict
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot_bridge.commands import CommandClient, CommandOutcome, raise_for_outcome
+from autopilot_bridge.commands import (
+    CommandClient,
+    CommandOutcome,
+    CommandStatus,
+    raise_for_outcome,
+)
 from autopilot_bridge.connection import Connection, LinkState, Message
 from autopilot_bridge.errors import LinkLost, OffboardError, SetpointError
 from autopilot_bridge.setpoints import (
@@ -138,7 +145,9 @@ class OffboardSession:
         self.stream = SetpointStream(ts, tc, rate_hz, limits, boot_time_s=conn.clock.now())
         self.state = OffboardState.IDLE
         self.reason = ""
+        # DO_SET_MODE OFFBOARD attempts that the vehicle refused for now / left unanswered
         self.mode_rejections = 0
+        self.mode_timeouts = 0
         self.switch_outcome: CommandOutcome | None = None
         self._on_event = on_event
         conn.on_link_lost(self._link_lost)
@@ -266,9 +275,14 @@ class OffboardSession:
                 self.switch_outcome = out
                 if out.accepted:
                     break
-                if out.result != mavlink.MAV_RESULT_TEMPORARILY_REJECTED or clock.now() >= deadline:
+                timed_out = out.status is CommandStatus.TIMED_OUT
+                rejected = out.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+                if not (timed_out or rejected) or clock.now() >= deadline:
                     raise_for_outcome(out)
-                self.mode_rejections += 1
+                if timed_out:
+                    self.mode_timeouts += 1
+                else:
+                    self.mode_rejections += 1
                 self.conn.spin_for(0.2)
             ok = self.conn.spin_until(
                 lambda: self.vehicle_mode() is Px4Mode.OFFBOARD, MODE_CONFIRM_TIMEOUT_S

@@ -106,6 +106,50 @@ def test_offboard_switch_in_progress_is_followed_to_the_end(sim: LockstepSim) ->
     assert out is not None and out.in_progress_reports == 1 and out.accepted and out.attempts == 1
 
 
+def test_offboard_switch_outlasts_a_vehicle_that_answers_late(sim: LockstepSim) -> None:
+    """A vehicle behind our clock (a loaded SITL at a speed-up) may not answer DO_SET_MODE
+    within one command's wait: start() sends it again until its own deadline."""
+    v = sim.connect()
+    ep = sim.fleet.endpoints[0]
+    handle = ep.handle
+    dropped: list[int] = []
+
+    def late(msg, link, addr):
+        if msg.get_type() == "COMMAND_LONG" and msg.command == M.MAV_CMD_DO_SET_MODE:
+            if len(dropped) < 4:  # the whole first transaction: 1 + 3 retransmissions
+                dropped.append(msg.confirmation)
+                return None
+        return handle(msg, link, addr)
+
+    ep.handle = late
+    session = v.offboard(warmup_s=0.1)
+    session.set_position(0.0, 0.0, -3.0)
+    session.start()
+    assert dropped == [0, 1, 2, 3] and session.mode_timeouts == 1
+    assert sim.ap.mode.name == "OFFBOARD"
+    out = session.switch_outcome
+    assert out is not None and out.accepted
+
+
+def test_offboard_start_gives_up_on_a_silent_vehicle_at_its_deadline(sim: LockstepSim) -> None:
+    v = sim.connect()
+    ep = sim.fleet.endpoints[0]
+    handle = ep.handle
+    ep.handle = lambda msg, link, addr: (
+        None
+        if msg.get_type() == "COMMAND_LONG" and msg.command == M.MAV_CMD_DO_SET_MODE
+        else handle(msg, link, addr)
+    )
+    session = v.offboard(warmup_s=0.1, start_timeout_s=3.0)
+    session.set_position(0.0, 0.0, -3.0)
+    t0 = sim.fleet.time_s
+    with pytest.raises(CommandTimeout, match=r"DO_SET_MODE \(176\): no answer .* 4 attempts"):
+        session.start()
+    # two whole transactions of 4 x 0.5 s: the second starts before the 3 s deadline
+    assert session.mode_timeouts == 1 and 4.0 < sim.fleet.time_s - t0 < 4.5
+    assert sim.ap.mode.name != "OFFBOARD"
+
+
 def test_read_parameters_and_limits(sim: LockstepSim) -> None:
     v = sim.connect()
     lim = v.velocity_limits()
