@@ -17,6 +17,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from policies.learners.lstm_sequence import lstm_cell, lstm_sequence
 from policies.learners.networks import AgentMLPs, SensorQNets, stacked_uniform
 from policies.runtime.features import OWN_FEATURES, PER_SENSOR_FEATURES
 
@@ -45,11 +46,14 @@ class AgentLSTM(nn.Module):
     def forward(
         self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        z = torch.matmul(torch.cat([x, h], dim=-1), self.w) + self.b[:, None, :]
-        i, f, g, o = torch.split(z, self.size, dim=-1)
-        c_new = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-        h_new = torch.sigmoid(o) * torch.tanh(c_new)
+        h_new, c_new, *_ = lstm_cell(x, h, c, self.w, self.b)
         return h_new, c_new
+
+    def unroll(self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """x (A, L, K, in) from the state (A, K, H) x 2: the output at every frame, (A, L, K, H),
+        the same values as L calls of the cell, with a cheaper backward pass
+        (policies.learners.lstm_sequence)."""
+        return lstm_sequence(x, h, c, self.w, self.b)
 
 
 class HybridActorCritic(nn.Module):
@@ -120,18 +124,12 @@ class HybridActorCritic(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """A sequence (A, L, K, F) from `state` (A, K, H) x 2: the heads' outputs at every
         frame, (A, L, K, ...). The layers that do not recur run on all L x K rows at once;
-        only the LSTM cell steps frame by frame."""
+        only the LSTM steps frame by frame."""
         a, length, k, f = x.shape
         rows = x.reshape(a, length * k, f)
         z = torch.relu(self.encoder(rows))
         if self.lstm is not None and state is not None:
-            z_seq = z.reshape(a, length, k, -1)
-            h, c = state
-            out = []
-            for t in range(length):
-                h, c = self.lstm(z_seq[:, t], h, c)
-                out.append(h)
-            z = torch.stack(out, dim=1).reshape(a, length * k, -1)
+            z = self.lstm.unroll(z.reshape(a, length, k, -1), *state).reshape(a, length * k, -1)
         logits, mean, value = self.heads(z, rows)
         return (
             logits.reshape(a, length, k, -1),

@@ -1,0 +1,104 @@
+"""The LSTM of MF-HPPO over a whole training sequence, with back-propagation through time
+written out by hand.
+
+Autograd over a frame-by-frame loop of stacked per-agent cells computes the weight gradient
+once per frame, as an (A, in + H, 4H) product accumulated L times: for 20 UAVs with 256-wide
+layers that is 40 passes over 42 MB, which made the LSTM's backward pass 90 % of an MF-HPPO
+gradient step on the paper scenario. Here the backward loop carries only the state's
+gradients; the weight and input gradients come from one batched product over all frames
+afterwards. The forward pass is `lstm_cell`, the same operations in the same order as the
+acting (and exported) cell, so a re-run sequence reproduces the rollout's values exactly.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+
+def lstm_cell(
+    x: torch.Tensor, h: torch.Tensor, c: torch.Tensor, w: torch.Tensor, b: torch.Tensor
+) -> tuple[torch.Tensor, ...]:
+    """One step for every agent: x (A, N, in), h and c (A, N, H), w (C, in + H, 4H) and
+    b (C, 4H) with C = A or 1 (shared). Returns h', c' and the gates i, f, g, o (after
+    their activations), gates ordered as torch.nn.LSTM orders them."""
+    size = h.shape[-1]
+    z = torch.matmul(torch.cat([x, h], dim=-1), w) + b[:, None, :]
+    zi, zf, zg, zo = torch.split(z, size, dim=-1)
+    i, f, g, o = torch.sigmoid(zi), torch.sigmoid(zf), torch.tanh(zg), torch.sigmoid(zo)
+    c_new = f * c + i * g
+    h_new = o * torch.tanh(c_new)
+    return h_new, c_new, i, f, g, o
+
+
+class _LstmSequence(torch.autograd.Function):
+    """x (A, L, K, in), h0 and c0 (A, K, H), w, b -> the hidden state at every frame,
+    (A, L, K, H)."""
+
+    @staticmethod
+    def forward(
+        ctx: Any,
+        x: torch.Tensor,
+        h0: torch.Tensor,
+        c0: torch.Tensor,
+        w: torch.Tensor,
+        b: torch.Tensor,
+    ) -> torch.Tensor:
+        h, c = h0, c0
+        inputs, cells, gates, outputs = [], [c0], [], []
+        for t in range(x.shape[1]):
+            inputs.append(torch.cat([x[:, t], h], dim=-1))
+            h, c, i, f, g, o = lstm_cell(x[:, t], h, c, w, b)
+            cells.append(c)
+            gates.append(torch.stack([i, f, g, o]))
+            outputs.append(h)
+        ctx.save_for_backward(
+            torch.stack(inputs, dim=1), torch.stack(cells, dim=1), torch.stack(gates, dim=2), w
+        )
+        ctx.shared = b.shape[0] == 1 and x.shape[0] > 1
+        return torch.stack(outputs, dim=1)
+
+    @staticmethod
+    def backward(ctx: Any, grad_out: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        inputs, cells, gates, w = ctx.saved_tensors
+        n_in = inputs.shape[-1] - grad_out.shape[-1]
+        w_h_t = w[:, n_in:, :].transpose(-1, -2).contiguous()
+        dh = torch.zeros_like(grad_out[:, 0])
+        dc = torch.zeros_like(dh)
+        dz_all = []
+        for t in reversed(range(grad_out.shape[1])):
+            i, f, g, o = gates[:, :, t].unbind(0)
+            tanh_c = torch.tanh(cells[:, t + 1])
+            dh = dh + grad_out[:, t]
+            dc = dc + dh * o * (1 - tanh_c * tanh_c)
+            dz = torch.cat(
+                [
+                    dc * g * i * (1 - i),
+                    dc * cells[:, t] * f * (1 - f),
+                    dc * i * (1 - g * g),
+                    dh * tanh_c * o * (1 - o),
+                ],
+                dim=-1,
+            )
+            dz_all.append(dz)
+            dc = dc * f
+            dh = torch.matmul(dz, w_h_t)
+        dz_seq = torch.stack(dz_all[::-1], dim=1)  # (A, L, K, 4H)
+        a, length, k, four_h = dz_seq.shape
+        dz_rows = dz_seq.reshape(a, length * k, four_h)
+        d_x = torch.matmul(dz_rows, w[:, :n_in, :].transpose(-1, -2)).reshape(a, length, k, n_in)
+        d_w = torch.matmul(inputs.reshape(a, length * k, -1).transpose(1, 2), dz_rows)
+        d_b = dz_rows.sum(dim=1)
+        if ctx.shared:
+            d_w, d_b = d_w.sum(0, keepdim=True), d_b.sum(0, keepdim=True)
+        return d_x, dh, dc, d_w, d_b
+
+
+def lstm_sequence(
+    x: torch.Tensor, h0: torch.Tensor, c0: torch.Tensor, w: torch.Tensor, b: torch.Tensor
+) -> torch.Tensor:
+    """The hidden state at every frame, (A, L, K, H), of the stacked cells (w, b) run over
+    x (A, L, K, in) from the state (h0, c0), each (A, K, H); differentiable in all five."""
+    out: torch.Tensor = _LstmSequence.apply(x, h0, c0, w, b)
+    return out
