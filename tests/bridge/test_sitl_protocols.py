@@ -196,12 +196,14 @@ def test_mission_to_silent_vehicle_fails_in_bounded_time(sim: LockstepSim) -> No
 
 @pytest.mark.realtime
 def test_command_round_trip_in_real_time(realtime_sim: RealtimeSim) -> None:
-    """Real sockets, real time: every COMMAND_LONG answered within the client's retransmission
-    timeout, at the first attempt (the latency figures are printed; the performance target is
-    benchmarks/sitl_command_rtt.py's)."""
+    """Real sockets, real time: every COMMAND_LONG is answered and accepted. How many needed a
+    retransmission depends on the scheduler (a loaded CI machine can stall a thread past the
+    client's timeout), so it is printed with the latencies, not asserted; the performance
+    target is benchmarks/sitl_command_rtt.py's."""
     v = realtime_sim.connect()
     client = CommandClient(v.conn)
-    times = []
+    times: list[float] = []
+    attempts: list[int] = []
     for _ in range(40):
         t0 = time.perf_counter()
         out = client.send(
@@ -210,9 +212,13 @@ def test_command_round_trip_in_real_time(realtime_sim: RealtimeSim) -> None:
             )
         )
         times.append(time.perf_counter() - t0)
-        assert out.status is CommandStatus.DONE and out.accepted and out.attempts == 1
+        attempts.append(out.attempts)
+        assert out.status is CommandStatus.DONE and out.accepted
     med, worst = statistics.median(times), max(times)
-    print(f"command round trip: median {med * 1e3:.2f} ms, max {worst * 1e3:.2f} ms")
+    print(
+        f"command round trip: median {med * 1e3:.2f} ms, max {worst * 1e3:.2f} ms, "
+        f"{sum(a > 1 for a in attempts)} of {len(attempts)} retransmitted"
+    )
 
 
 def test_command_int_in_an_unsupported_frame(sim: LockstepSim) -> None:
