@@ -321,6 +321,24 @@ class DqnLearner:
             torch.zeros(action.shape[:2], device=self.device),
         )
 
+    def values_at(
+        self,
+        net: torch.nn.Module,
+        x: torch.Tensor,
+        action: torch.Tensor,
+        penalty: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """(A, N) values of `action` (A, N, 3): what taken_values(joint_values(...)) gives,
+        scoring only each row's one sensor where the per-sensor network allows it."""
+        if not (isinstance(net, SensorQNets) and self.config.head == "flat"):
+            return self.taken_values(self.joint_values(net, x, penalty), action)
+        ls = self.heads[2]
+        rows = net.forward_at(x, action[..., 0])  # (A, N, M * L)
+        value = rows.gather(-1, (action[..., 1] * ls + action[..., 2])[..., None])[..., 0]
+        if penalty is not None:
+            value = value + penalty.gather(-1, action[..., :1])[..., 0]
+        return value
+
     # ------------------------------------------------------------- acting
     def greedy(self, obs: NDArray[np.float32], mask: NDArray[np.bool_]) -> NDArray[np.int64]:
         """(B, I, F), (B, I, J+1) -> (B, I, 3) greedy raw actions."""
@@ -350,19 +368,20 @@ class DqnLearner:
         batch = self.replay.sample(self.rng, cfg.batch_size, cfg.n_step, cfg.gamma)
         x = self._inputs(batch.obs)
         action = torch.as_tensor(batch.action, device=self.device)
-        q_taken = self.taken_values(self.joint_values(self.q, x), action)
+        q_taken = self.values_at(self.q, x, action)
         with torch.no_grad():
             xn = self._inputs(batch.next_obs)
             penalty = self._sensor_penalty(batch.next_mask)
-            target_values = self.joint_values(self.q_target, xn, penalty)
             if cfg.double_dqn:
                 best = self.greedy_from_values(self.joint_values(self.q, xn, penalty))
-                next_value = self.taken_values(target_values, best)
-            elif cfg.head == "flat":
-                q = target_values[0]
-                next_value = q.reshape(*q.shape[:2], -1).min(dim=-1).values
+                next_value = self.values_at(self.q_target, xn, best, penalty)
             else:
-                next_value = torch.stack([v.min(dim=-1).values for v in target_values]).sum(0)
+                target_values = self.joint_values(self.q_target, xn, penalty)
+                if cfg.head == "flat":
+                    q = target_values[0]
+                    next_value = q.reshape(*q.shape[:2], -1).min(dim=-1).values
+                else:
+                    next_value = torch.stack([v.min(dim=-1).values for v in target_values]).sum(0)
             returns = torch.as_tensor(batch.returns, device=self.device) * cfg.cost_scale
             discount = torch.as_tensor(batch.discount, device=self.device)
             target = returns + discount * next_value

@@ -90,9 +90,12 @@ class AgentMLPs(nn.Module):
 
 
 def _per_agent(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-    """(A, N, J, d) @ (A, d, h) -> (A, N, J, h) as one (A, N * J, d) batched product (a
-    broadcast over N would copy the weights N times, forward and backward)."""
+    """(A, N, J, d) @ (A or 1, d, h) -> (A, N, J, h) as one (A, N * J, d) batched product, or
+    one (A * N * J, d) product for a single shared weight (a broadcast over N would copy the
+    weights N times, forward and backward)."""
     a, n, j, d = x.shape
+    if w.shape[0] == 1:
+        return (x.reshape(a * n * j, d) @ w[0]).reshape(a, n, j, w.shape[-1])
     return (x.reshape(a, n * j, d) @ w).reshape(a, n, j, w.shape[-1])
 
 
@@ -146,24 +149,47 @@ class SensorQNets(nn.Module):
         if branching:
             self.wb, self.bb = param(h2, h2, sum(branching)), param(h2, sum(branching))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def hidden(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(A, N, F) -> every sensor's second hidden layer (A, N, J, h2) and its mean over the
+        sensors (A, N, h2). The first layer's product with the UAV's own features is the same
+        for every sensor, so it is formed once per row and added to each sensor's."""
         a, n, _ = x.shape
         j = self.n_sensors
         own = x[..., : self.own]
         if self.shared:
             agent_id = torch.eye(a, dtype=x.dtype, device=x.device)[:, None, :].expand(a, n, a)
             own = torch.cat([own, agent_id], dim=-1)
+        own_in = own.shape[-1]
         blocks = x[..., self.own :].reshape(a, n, self.per, j).transpose(-1, -2)  # (A, N, J, per)
-        e = torch.cat([own[..., None, :].expand(a, n, j, own.shape[-1]), blocks], dim=-1)
-        h1 = torch.relu(_per_agent(e, self.w1) + self.b1[:, None, None])
-        ctx1 = h1.mean(dim=2)
-        context = (ctx1 @ self.u2)[:, :, None]  # (A, N, 1, h2)
-        h2 = torch.relu(_per_agent(h1, self.w2) + context + self.b2[:, None, None])
+        own_term = own @ self.w1[:, :own_in] + self.b1[:, None]  # (A, N, h1)
+        h1 = (_per_agent(blocks, self.w1[:, own_in:]) + own_term[:, :, None]).relu_()
+        context = (h1.sum(dim=2) * (1.0 / j)) @ self.u2 + self.b2[:, None]  # (A, N, h2)
+        h2 = (_per_agent(h1, self.w2) + context[:, :, None]).relu_()
+        return h2, h2.sum(dim=2) * (1.0 / j)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        a, n, _ = x.shape
+        j = self.n_sensors
+        h2, ctx2 = self.hidden(x)
         q_sensor = _per_agent(h2, self.w3) + self.b3[:, None, None]  # (A, N, J, out)
-        ctx2 = h2.mean(dim=2)
         q_nobody = ctx2 @ self.wn + self.bn[:, None]  # (A, N, out)
         q = torch.cat([q_sensor, q_nobody[:, :, None, :]], dim=2)
         if self.branching:
             q_rest = ctx2 @ self.wb + self.bb[:, None]  # (A, N, M + L)
             return torch.cat([q[..., 0], q_rest], dim=-1)
         return q.reshape(a, n, (j + 1) * self.out_per_sensor)
+
+    def forward_at(self, x: torch.Tensor, sensor: torch.Tensor) -> torch.Tensor:
+        """The flat head's values of one sensor row per input, (A, N, out): `sensor` (A, N)
+        in 0..J (J: "nobody"). The same numbers as forward's, without scoring the other
+        sensors' outputs; what the TD loss needs of the taken action and of the target."""
+        if self.branching:
+            raise ValueError("forward_at is for the flat head")
+        a, n, _ = x.shape
+        j = self.n_sensors
+        h2, ctx2 = self.hidden(x)
+        index = sensor.clamp(max=j - 1)[:, :, None, None].expand(a, n, 1, h2.shape[-1])
+        chosen = torch.gather(h2, 2, index)[:, :, 0]  # (A, N, h2)
+        q_sensor = chosen @ self.w3 + self.b3[:, None]
+        q_nobody = ctx2 @ self.wn + self.bn[:, None]
+        return torch.where((sensor == j)[..., None], q_nobody, q_sensor)

@@ -1,0 +1,118 @@
+"""The per-sensor network against its definition written out plainly, and the one-row values
+that the DQN update takes against the full output."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from policies.learners.dqn import PRESETS, DqnConfig, DqnLearner
+from policies.learners.networks import SensorQNets
+from scenarios.loader import load_scenario
+from tests.harness.paths import ROOT
+
+OWN, PER, J = 4, 3, 6
+
+
+def plain_forward(net: SensorQNets, x: torch.Tensor) -> torch.Tensor:
+    """Every sensor's row [own features, agent id, its block] through the layers, with the
+    means over the sensors as context: the network's definition, without its shortcuts."""
+    a, n, _ = x.shape
+    own = x[..., :OWN]
+    if net.shared:
+        own = torch.cat([own, torch.eye(a, dtype=x.dtype)[:, None, :].expand(a, n, a)], dim=-1)
+    blocks = x[..., OWN:].reshape(a, n, PER, J).transpose(-1, -2)
+    rows = torch.cat([own[:, :, None, :].expand(a, n, J, own.shape[-1]), blocks], dim=-1)
+
+    def w(p: torch.Tensor) -> torch.Tensor:  # one copy per agent
+        return p.expand(a, *p.shape[1:])[:, None, None]
+
+    def b(p: torch.Tensor) -> torch.Tensor:
+        return p.expand(a, *p.shape[1:])[:, None, None, None, :]
+
+    h1 = torch.relu((rows[..., None, :] @ w(net.w1))[..., 0, :] + b(net.b1)[..., 0, :])
+    ctx1 = h1.mean(dim=2, keepdim=True)
+    h2 = torch.relu(
+        (h1[..., None, :] @ w(net.w2))[..., 0, :]
+        + (ctx1[..., None, :] @ w(net.u2))[..., 0, :]
+        + b(net.b2)[..., 0, :]
+    )
+    q_sensor = (h2[..., None, :] @ w(net.w3))[..., 0, :] + b(net.b3)[..., 0, :]
+    ctx2 = h2.mean(dim=2, keepdim=True)
+    q_nobody = (ctx2[..., None, :] @ w(net.wn))[..., 0, :] + b(net.bn)[..., 0, :]
+    q = torch.cat([q_sensor, q_nobody], dim=2)
+    if net.branching:
+        q_rest = (ctx2[..., None, :] @ w(net.wb))[..., 0, :] + b(net.bb)[..., 0, :]
+        return torch.cat([q[..., 0], q_rest[:, :, 0]], dim=-1)
+    return q.reshape(a, n, -1)
+
+
+def make_net(shared: bool, branching: tuple[int, int] | None, out: int = 5) -> SensorQNets:
+    net = SensorQNets(
+        3, OWN, PER, J, (7, 5), out, shared, torch.Generator().manual_seed(1), branching
+    )
+    return net.double()
+
+
+def inputs(seed: int, n: int = 4) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    return torch.randn(3, n, OWN + PER * J, generator=g, dtype=torch.float64)
+
+
+@pytest.mark.parametrize("shared", [True, False])
+@pytest.mark.parametrize("branching", [None, (2, 3)])
+def test_the_network_computes_its_definition(
+    shared: bool, branching: tuple[int, int] | None
+) -> None:
+    net = make_net(shared, branching)
+    x = inputs(2)
+    torch.testing.assert_close(net(x), plain_forward(net, x), rtol=1e-12, atol=1e-12)
+    grads = torch.autograd.grad(net(x).square().sum(), list(net.parameters()))
+    plain = torch.autograd.grad(plain_forward(net, x).square().sum(), list(net.parameters()))
+    for got, want in zip(grads, plain, strict=True):
+        torch.testing.assert_close(got, want, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_one_rows_values_and_gradients_are_the_full_outputs(shared: bool) -> None:
+    net = make_net(shared, None)
+    x = inputs(3, n=8)
+    sensor = torch.tensor([[0, 6, 5, 2, 6, 1, 3, 4]] * 3)  # 6 = J: "nobody"
+    full = net(x).reshape(3, 8, J + 1, 5)
+    want = torch.gather(full, 2, sensor[:, :, None, None].expand(3, 8, 1, 5))[:, :, 0]
+    got = net.forward_at(x, sensor)
+    torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
+    weights = torch.linspace(-1, 1, 5, dtype=torch.float64)
+    g_got = torch.autograd.grad((got * weights).sum(), list(net.parameters()))
+    g_want = torch.autograd.grad((want * weights).sum(), list(net.parameters()))
+    for a, b in zip(g_got, g_want, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-12)
+
+
+def test_a_branching_network_has_no_one_row_values() -> None:
+    with pytest.raises(ValueError, match="flat head"):
+        make_net(True, (2, 3)).forward_at(inputs(4), torch.zeros(3, 4, dtype=torch.int64))
+
+
+@pytest.mark.parametrize("algo", ["madrl_sa", "drl_sa"])
+def test_the_update_takes_the_values_that_the_full_output_gives(algo: str) -> None:
+    scenario = load_scenario(ROOT / "scenarios" / "demo.yaml")
+    agent = DqnLearner(scenario, DqnConfig(**PRESETS[algo]), seed=0, device="cpu")
+    rng = np.random.default_rng(5)
+    a, n, j = agent.n_agents, 16, agent.n_sensors
+    x = torch.as_tensor(rng.uniform(-1, 1, (a, n, agent.n_features)), dtype=torch.float32)
+    action = torch.as_tensor(
+        np.stack(
+            [rng.integers(0, j + 1, (a, n)), rng.integers(0, agent.heads[1], (a, n)),
+             rng.integers(0, agent.heads[2], (a, n))],
+            axis=-1,
+        )
+    )  # fmt: skip
+    mask = rng.random((a, n, j + 1)) < 0.5
+    mask[..., j] = True
+    penalty = agent._sensor_penalty(mask)
+    with torch.no_grad():
+        want = agent.taken_values(agent.joint_values(agent.q, x, penalty), action)
+        got = agent.values_at(agent.q, x, action, penalty)
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
