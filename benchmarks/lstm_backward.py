@@ -13,7 +13,6 @@ passes' outputs and gradients are apart (the outputs must be equal).
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 import time
@@ -26,26 +25,19 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from learner_common import learner_parser, learner_setup  # noqa: E402
 from sitl_common import emit, environment  # noqa: E402
 
-from policies.learners import runs  # noqa: E402
 from policies.learners.mf_hppo import HppoLearner  # noqa: E402
-from scenarios import load_scenario  # noqa: E402
 
 Unroll = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--scenario", default="mfhppo_paper")
-    ap.add_argument("--algo", default="mf_hppo")
+    ap = learner_parser(__doc__, "mfhppo_paper", "mf_hppo")
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--out")
     args = ap.parse_args()
-
-    sc = load_scenario(args.scenario)
-    algo = runs.algorithm(args.algo, sc)
-    cfg = runs.make_config(algo, {}, args.algo)
+    sc, algo, cfg = learner_setup(args)
     if not cfg.lstm:
         raise SystemExit(f"--algo {args.algo}: has no LSTM layer")
     learner = HppoLearner(sc, replace(cfg), seed=0, device="cpu")

@@ -20,7 +20,6 @@ ratio.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 import time
@@ -33,14 +32,13 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from learner_common import learner_parser, learner_setup  # noqa: E402
 from sitl_common import emit, environment  # noqa: E402
 
 from policies.envs import make_vector_env  # noqa: E402
-from policies.learners import runs  # noqa: E402
 from policies.learners.dqn import DqnConfig, DqnLearner  # noqa: E402
 from policies.learners.mf_hppo import HppoConfig, HppoLearner  # noqa: E402
 from policies.learners.networks import SensorQNets  # noqa: E402
-from scenarios import load_scenario  # noqa: E402
 from scenarios.schema import Scenario  # noqa: E402
 
 Step = tuple[Callable[[], object], list[SensorQNets], dict[str, int]]
@@ -120,16 +118,10 @@ def hppo_step(sc: Scenario, cfg: HppoConfig) -> Step:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--scenario", default="madrl_sa_paper")
-    ap.add_argument("--algo", default="madrl_sa")
+    ap = learner_parser(__doc__, "madrl_sa_paper", "madrl_sa")
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--out")
     args = ap.parse_args()
-
-    sc = load_scenario(args.scenario)
-    algo = runs.algorithm(args.algo, sc)
-    cfg = runs.make_config(algo, {}, args.algo)
+    sc, algo, cfg = learner_setup(args)
     is_dqn = isinstance(cfg, DqnConfig)
     step, nets, sizes = (dqn_step if is_dqn else hppo_step)(sc, cfg)
     times: dict[str, list[float]] = {"plain": [], "factored": []}

@@ -21,7 +21,6 @@ least 1/4 of the env-alone rate.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from dataclasses import replace
@@ -32,26 +31,20 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from learner_common import learner_parser, learner_setup  # noqa: E402
 from sitl_common import emit, environment  # noqa: E402
 
 from policies.envs.vector import UasnetVectorEnv  # noqa: E402
 from policies.learners import runs  # noqa: E402
-from scenarios import load_scenario  # noqa: E402
 
 THESIS_EPISODES = {"packet_loss": 1_000, "aoi": 3_000}
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--scenario", default="madrl_sa_paper")
-    ap.add_argument("--algo", default="madrl_sa")
+    ap = learner_parser(__doc__, "madrl_sa_paper", "madrl_sa")
     ap.add_argument("--episodes", type=int, default=16, help="training episodes to time")
-    ap.add_argument("--out")
     args = ap.parse_args()
-
-    sc = load_scenario(args.scenario)
-    algo = runs.algorithm(args.algo, sc)
-    cfg = runs.make_config(algo, {}, args.algo)
+    sc, algo, cfg = learner_setup(args)
     b, agents, frames = cfg.num_envs, sc.fleet.count, sc.frames
 
     env = UasnetVectorEnv(sc, num_envs=b, seed=0)
