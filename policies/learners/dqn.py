@@ -13,7 +13,8 @@ as the time since any UAV last visited each sensor), a target network copied fro
   error, epsilon 0.05, one update per frame, one world at a time.
 - `madrl_sa` (the default) is the same family with each change a switch of DqnConfig: the
   per-sensor network, each UAV's own cost, masking unreachable sensors when acting and in the
-  TD target, double DQN, 3-step returns, decaying epsilon, B worlds stepped at once, and
+  TD target, double DQN, 3-step returns, (off by default) never scheduling nobody while a
+  sensor is in range, decaying epsilon, B worlds stepped at once, and
   parameter sharing: one network for every UAV with a one-hot UAV id in its input (each UAV
   still acts on its own state and learns from its own cost). A factored (branching) head
   Q = Q_sensor + Q_modulation + Q_speed is a switch too (docs/results.md, the ablation).
@@ -91,6 +92,10 @@ class DqnConfig:
     )
     mask_unreachable: bool = doc(
         "Never choose a sensor out of range, neither when acting nor in the TD target's min."
+    )
+    work_conserving: bool = doc(
+        "Never schedule nobody while a sensor is in range (when acting, in the TD target's "
+        "min and in the exported policy); off: 'nobody' is always allowed."
     )
     double_dqn: bool = doc("TD target with the online network's argmin, valued by the target.")
     n_step: int = doc("Frames summed in the TD target's cost before bootstrapping.")
@@ -179,24 +184,27 @@ class DqnConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "madrl_sa": dict(
         architecture="per_sensor", head="flat", cost_signal="local", visit_records=True,
-        mask_unreachable=True, double_dqn=True, n_step=3, share_parameters=True,
-        batching="vmap", num_envs=4, updates_per_step=2, target_update_every=250,
+        mask_unreachable=True, work_conserving=False, double_dqn=True, n_step=3,
+        share_parameters=True, batching="vmap", num_envs=4, updates_per_step=2,
+        target_update_every=250,
     ),
     "madrl_sa_thesis": dict(
         architecture="mlp", head="flat", cost_signal="team", visit_records=True,
-        mask_unreachable=False, double_dqn=False, n_step=1, share_parameters=False,
-        batching="loop", epsilon_start=0.05, epsilon_end=0.05, num_envs=1,
-        buffer_size=1_000_000, target_update_every=100,
+        mask_unreachable=False, work_conserving=False, double_dqn=False, n_step=1,
+        share_parameters=False, batching="loop", epsilon_start=0.05, epsilon_end=0.05,
+        num_envs=1, buffer_size=1_000_000, target_update_every=100,
     ),
     "drl_sa": dict(
         architecture="per_sensor", head="flat", cost_signal="local", visit_records=False,
-        mask_unreachable=True, double_dqn=True, n_step=3, share_parameters=False,
-        batching="vmap", num_envs=4, updates_per_step=2, target_update_every=250,
+        mask_unreachable=True, work_conserving=False, double_dqn=True, n_step=3,
+        share_parameters=False, batching="vmap", num_envs=4, updates_per_step=2,
+        target_update_every=250,
     ),
     "madqn": dict(
         architecture="per_sensor", head="flat", cost_signal="local", visit_records=True,
-        mask_unreachable=True, double_dqn=True, n_step=3, share_parameters=False,
-        batching="vmap", num_envs=4, updates_per_step=2, target_update_every=250,
+        mask_unreachable=True, work_conserving=False, double_dqn=True, n_step=3,
+        share_parameters=False, batching="vmap", num_envs=4, updates_per_step=2,
+        target_update_every=250,
     ),
 }  # fmt: skip
 """The named algorithms of this file: DqnConfig field values."""
@@ -280,11 +288,22 @@ class DqnLearner:
         """(A, N, F) numpy -> masked tensor on the device."""
         return torch.as_tensor(obs, device=self.device) * self.input_mask
 
+    def allowed_sensors(self, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """(..., J + 1) in-range mask -> the sensor choices the config allows: the in-range
+        ones (mask_unreachable) or all, and "nobody" only while none is in range
+        (work_conserving) or always."""
+        cfg = self.config
+        allowed = mask.copy() if cfg.mask_unreachable else np.ones_like(mask)
+        if cfg.work_conserving:
+            allowed[..., self.n_sensors] = ~mask[..., : self.n_sensors].any(axis=-1)
+        return allowed
+
     def _sensor_penalty(self, mask: NDArray[np.bool_]) -> torch.Tensor | None:
-        """(A, N, J + 1) MASKED where a sensor is out of reach (None without masking)."""
-        if not self.config.mask_unreachable:
+        """(A, N, J + 1) MASKED where a sensor choice is not allowed (None if all are)."""
+        if not (self.config.mask_unreachable or self.config.work_conserving):
             return None
-        return (~torch.as_tensor(mask, device=self.device)).float() * MASKED
+        allowed = torch.as_tensor(self.allowed_sensors(mask), device=self.device)
+        return (~allowed).float() * MASKED
 
     def joint_values(
         self, net: torch.nn.Module, x: torch.Tensor, penalty: torch.Tensor | None = None
@@ -355,7 +374,7 @@ class DqnLearner:
         b, i = action.shape[:2]
         explore = self.rng.random((b, i)) < epsilon
         u = self.rng.random((b, i, self.heads[0]))
-        allowed = mask if self.config.mask_unreachable else np.ones_like(mask)
+        allowed = self.allowed_sensors(mask)
         random_sensor = np.argmax(np.where(allowed, u, -1.0), axis=-1)
         random_mod = self.rng.integers(0, self.heads[1], (b, i))
         random_speed = self.rng.integers(0, self.heads[2], (b, i))
@@ -532,14 +551,16 @@ class DqnGreedyModule(torch.nn.Module):
     (obs [N, F], uav_index [N]) -> sensor_logits [N, J+1], modulation_logits [N, M],
     speed_logits [N, L] (packet loss) or sensor_logits and velocity_ne_m_s [N, 2] (AoI: the
     chosen motion in m/s), whose argmaxes are the argmin-Q action of each row's UAV (with
-    the unreachable sensors masked as when training). Every UAV's network runs on every row
-    and each row keeps its own UAV's values; plain matmuls, so it exports to ONNX."""
+    the sensor choices the config does not allow masked as when training). Every UAV's
+    network runs on every row and each row keeps its own UAV's values; plain matmuls, so it
+    exports to ONNX."""
 
     def __init__(self, learner: DqnLearner) -> None:
         super().__init__()
         cfg = learner.config
         self.flat = cfg.head == "flat"
         self.mask_unreachable = cfg.mask_unreachable
+        self.work_conserving = cfg.work_conserving
         self.n_agents = learner.n_agents
         self.n_sensors = learner.n_sensors
         self.heads = learner.heads
@@ -563,7 +584,9 @@ class DqnGreedyModule(torch.nn.Module):
         j1, m, ls = self.heads
         in_range = obs[:, OWN_FEATURES : OWN_FEATURES + self.n_sensors]
         unreachable = (1.0 - in_range) * MASKED if self.mask_unreachable else in_range * 0.0
-        penalty = torch.cat([unreachable, torch.zeros_like(in_range[:, :1])], dim=1)
+        anyone = in_range.amax(dim=1, keepdim=True)
+        nobody = anyone * MASKED if self.work_conserving else anyone * 0.0
+        penalty = torch.cat([unreachable, nobody], dim=1)
         if self.flat:
             joint = q.reshape(-1, j1, m, ls) + penalty[:, :, None, None]
             idx = joint.reshape(joint.shape[0], -1).argmin(dim=1)

@@ -46,7 +46,9 @@ def observations(sc, n: int) -> Observation:
     [("madrl_sa", {}), ("madrl_sa_thesis", {"num_envs": 2}), ("drl_sa", {}),
      ("madrl_sa", {"architecture": "mlp", "head": "branching", "share_parameters": False}),
      ("madrl_sa", {"head": "branching", "share_parameters": False}),
-     ("madrl_sa", {"architecture": "mlp", "share_parameters": True, "batching": "loop"})],
+     ("madrl_sa", {"architecture": "mlp", "share_parameters": True, "batching": "loop"}),
+     ("madrl_sa", {"work_conserving": True}),
+     ("drl_sa", {"work_conserving": True, "head": "branching", "mask_unreachable": False})],
 )  # fmt: skip
 def test_exported_file_chooses_the_torch_policys_actions(
     tmp_path: Path, short_demo: Path, algo: str, changes: dict
