@@ -46,7 +46,7 @@ ABLATION: dict[Problem, dict[str, tuple[str, dict[str, Any]]]] = {
         "madrl_sa": ("madrl_sa", {}),
         "team_cost": ("madrl_sa", {"cost_signal": "team"}),
         "no_masking": ("madrl_sa", {"mask_unreachable": False}),
-        "work_conserving": ("madrl_sa", {"work_conserving": True}),
+        "idling_allowed": ("madrl_sa", {"work_conserving": False}),
         "branching_head": ("madrl_sa", {"head": "branching"}),
         "no_double": ("madrl_sa", {"double_dqn": False}),
         "one_step": ("madrl_sa", {"n_step": 1}),

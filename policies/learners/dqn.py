@@ -13,10 +13,10 @@ as the time since any UAV last visited each sensor), a target network copied fro
   error, epsilon 0.05, one update per frame, one world at a time.
 - `madrl_sa` (the default) is the same family with each change a switch of DqnConfig: the
   per-sensor network, each UAV's own cost, masking unreachable sensors when acting and in the
-  TD target, double DQN, 3-step returns, (off by default) never scheduling nobody while a
-  sensor is in range, decaying epsilon, B worlds stepped at once, and
-  parameter sharing: one network for every UAV with a one-hot UAV id in its input (each UAV
-  still acts on its own state and learns from its own cost). A factored (branching) head
+  TD target, never scheduling nobody while a sensor is in range, double DQN, 3-step returns,
+  decaying epsilon, B worlds stepped at once, and parameter sharing: one network for every
+  UAV with a one-hot UAV id in its input (each UAV still acts on its own state and learns
+  from its own cost). A factored (branching) head
   Q = Q_sensor + Q_modulation + Q_speed is a switch too (docs/results.md, the ablation).
 - `drl_sa` is the thesis' single-agent baseline: the same DQN with the visit records removed
   from its input and one network per UAV, so each UAV learns as if alone.
@@ -184,7 +184,7 @@ class DqnConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "madrl_sa": dict(
         architecture="per_sensor", head="flat", cost_signal="local", visit_records=True,
-        mask_unreachable=True, work_conserving=False, double_dqn=True, n_step=3,
+        mask_unreachable=True, work_conserving=True, double_dqn=True, n_step=3,
         share_parameters=True, batching="vmap", num_envs=4, updates_per_step=2,
         target_update_every=250,
     ),

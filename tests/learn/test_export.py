@@ -47,7 +47,7 @@ def observations(sc, n: int) -> Observation:
      ("madrl_sa", {"architecture": "mlp", "head": "branching", "share_parameters": False}),
      ("madrl_sa", {"head": "branching", "share_parameters": False}),
      ("madrl_sa", {"architecture": "mlp", "share_parameters": True, "batching": "loop"}),
-     ("madrl_sa", {"work_conserving": True}),
+     ("madrl_sa", {"work_conserving": False}),
      ("drl_sa", {"work_conserving": True, "head": "branching", "mask_unreachable": False})],
 )  # fmt: skip
 def test_exported_file_chooses_the_torch_policys_actions(
