@@ -16,8 +16,8 @@ as the time since any UAV last visited each sensor), a target network copied fro
   TD target, never scheduling nobody while a sensor is in range, double DQN, 3-step returns,
   decaying epsilon, B worlds stepped at once, and parameter sharing: one network for every
   UAV with a one-hot UAV id in its input (each UAV still acts on its own state and learns
-  from its own cost). A factored (branching) head
-  Q = Q_sensor + Q_modulation + Q_speed is a switch too (docs/results.md, the ablation).
+  from its own cost). A factored (branching) head Q = Q_sensor + Q_modulation + Q_speed is
+  a switch too (docs/results.md, the ablation).
 - `drl_sa` is the thesis' single-agent baseline: the same DQN with the visit records removed
   from its input and one network per UAV, so each UAV learns as if alone.
 - `madqn` is the thesis' ch. 4 baseline on the AoI problem, "each agent running DQN
@@ -584,8 +584,8 @@ class DqnGreedyModule(torch.nn.Module):
         j1, m, ls = self.heads
         in_range = obs[:, OWN_FEATURES : OWN_FEATURES + self.n_sensors]
         unreachable = (1.0 - in_range) * MASKED if self.mask_unreachable else in_range * 0.0
-        anyone = in_range.amax(dim=1, keepdim=True)
-        nobody = anyone * MASKED if self.work_conserving else anyone * 0.0
+        any_in_range = in_range.amax(dim=1, keepdim=True)
+        nobody = any_in_range * MASKED if self.work_conserving else any_in_range * 0.0
         penalty = torch.cat([unreachable, nobody], dim=1)
         if self.flat:
             joint = q.reshape(-1, j1, m, ls) + penalty[:, :, None, None]

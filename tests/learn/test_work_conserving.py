@@ -1,6 +1,6 @@
 """`work_conserving`: a UAV never schedules nobody while a sensor is in its range, neither when
-acting (greedy or exploring) nor in the TD target's min, and the exported file decides the
-same way."""
+acting (greedy or exploring) nor in the TD target's min (the exported file deciding the same
+way is tests/learn/test_export.py's)."""
 
 from __future__ import annotations
 
