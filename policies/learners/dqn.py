@@ -196,7 +196,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     ),
     "drl_sa": dict(
         architecture="per_sensor", head="flat", cost_signal="local", visit_records=False,
-        mask_unreachable=True, work_conserving=False, double_dqn=True, n_step=3,
+        mask_unreachable=True, work_conserving=True, double_dqn=True, n_step=3,
         share_parameters=False, batching="vmap", num_envs=4, updates_per_step=2,
         target_update_every=250,
     ),
