@@ -98,7 +98,8 @@ def test_a_branching_network_has_no_one_row_values() -> None:
 @pytest.mark.parametrize("algo", ["madrl_sa", "drl_sa"])
 def test_the_update_takes_the_values_that_the_full_output_gives(algo: str) -> None:
     scenario = load_scenario(ROOT / "scenarios" / "demo.yaml")
-    agent = DqnLearner(scenario, DqnConfig(**PRESETS[algo]), seed=0, device="cpu")
+    config = DqnConfig(**{**PRESETS[algo], "head": "flat"})  # forward_at is the flat head's
+    agent = DqnLearner(scenario, config, seed=0, device="cpu")
     rng = np.random.default_rng(5)
     a, n, j = agent.n_agents, 16, agent.n_sensors
     x = torch.as_tensor(rng.uniform(-1, 1, (a, n, agent.n_features)), dtype=torch.float32)
