@@ -17,7 +17,8 @@ as the time since any UAV last visited each sensor), a target network copied fro
   decaying epsilon, B worlds stepped at once, and parameter sharing: one network for every
   UAV with a one-hot UAV id in its input (each UAV still acts on its own state and learns
   from its own cost). A factored (branching) head Q = Q_sensor + Q_modulation + Q_speed is
-  a switch too (docs/results.md, the ablation).
+  a switch too, and so is the same sum inside each sensor's row of the per-sensor network
+  (`head: additive`; docs/results.md, the ablation).
 - `drl_sa` is the thesis' single-agent baseline: the same DQN with the visit records removed
   from its input and one network per UAV, so each UAV learns as if alone.
 - `madqn` is the thesis' ch. 4 baseline on the AoI problem, "each agent running DQN
@@ -88,7 +89,9 @@ class DqnConfig:
     )
     head: str = doc(
         "'flat': one Q per joint action (J+1) x M x L (thesis); 'branching': a factored "
-        "Q = Q_sensor + Q_modulation + Q_speed, (J+1) + M + L outputs."
+        "Q = Q_sensor + Q_modulation + Q_speed, (J+1) + M + L outputs; 'additive' "
+        "(per_sensor only): the branching sum inside each sensor's row, Q(j) + Q(j, m) + "
+        "Q(j, l), (J+1) x (1 + M + L) outputs."
     )
     mask_unreachable: bool = doc(
         "Never choose a sensor out of range, neither when acting nor in the TD target's min."
@@ -147,7 +150,10 @@ class DqnConfig:
     def __post_init__(self) -> None:
         checks = [
             (self.cost_signal in ("team", "local"), "cost_signal must be 'team' or 'local'"),
-            (self.head in ("flat", "branching"), "head must be 'flat' or 'branching'"),
+            (self.head in ("flat", "branching", "additive"),
+             "head must be 'flat', 'branching' or 'additive'"),
+            (self.head != "additive" or self.architecture == "per_sensor",
+             "head 'additive' needs architecture 'per_sensor'"),
             (self.architecture in ("mlp", "per_sensor"),
              "architecture must be 'mlp' or 'per_sensor'"),
             (len(self.sensor_hidden) == 2 and all(1 <= h <= 4096 for h in self.sensor_hidden),
@@ -241,7 +247,9 @@ class DqnLearner:
             else (self.n_sensors + 1, config.motion_headings, len(config.motion_speeds))
         )
         self.n_features = feature_size(self.n_sensors)
-        out = math.prod(self.heads) if config.head == "flat" else sum(self.heads)
+        self.flat_layout = config.head != "branching"
+        """The network gives one value per joint action (flat and additive heads)."""
+        out = math.prod(self.heads) if self.flat_layout else sum(self.heads)
         generator = torch.Generator().manual_seed(int(seed))
         self.q: AgentMLPs | SensorQNets
         if config.architecture == "per_sensor":
@@ -255,6 +263,7 @@ class DqnLearner:
                 config.share_parameters,
                 generator,
                 self.heads[1:] if config.head == "branching" else None,
+                self.heads[1:] if config.head == "additive" else None,
             ).to(self.device)
         else:
             self.q = AgentMLPs(
@@ -308,11 +317,11 @@ class DqnLearner:
     def joint_values(
         self, net: torch.nn.Module, x: torch.Tensor, penalty: torch.Tensor | None = None
     ) -> list[torch.Tensor]:
-        """Flat head: [(A, N, J+1, M, L)]; branching: [(A, N, J+1), (A, N, M), (A, N, L)], the
-        sensor values with the unreachable ones penalised."""
+        """Flat (and additive) head: [(A, N, J+1, M, L)]; branching: [(A, N, J+1), (A, N, M),
+        (A, N, L)], the sensor values with the unreachable ones penalised."""
         out = net(x)
         a, n = out.shape[:2]
-        if self.config.head == "flat":
+        if self.flat_layout:
             q = out.reshape(a, n, *self.heads)
             return [q if penalty is None else q + penalty[..., None, None]]
         qs, qm, ql = torch.split(out, list(self.heads), dim=-1)
@@ -320,7 +329,7 @@ class DqnLearner:
 
     def greedy_from_values(self, values: list[torch.Tensor]) -> torch.Tensor:
         """(A, N, 3) argmin actions."""
-        if self.config.head == "flat":
+        if self.flat_layout:
             q = values[0]
             a, n = q.shape[:2]
             idx = q.reshape(a, n, -1).argmin(dim=-1)
@@ -329,7 +338,7 @@ class DqnLearner:
         return torch.stack([v.argmin(dim=-1) for v in values], dim=-1)
 
     def taken_values(self, values: list[torch.Tensor], action: torch.Tensor) -> torch.Tensor:
-        if self.config.head == "flat":
+        if self.flat_layout:
             q = values[0]
             a, n = q.shape[:2]
             _, m, ls = self.heads
@@ -349,7 +358,7 @@ class DqnLearner:
     ) -> torch.Tensor:
         """(A, N) values of `action` (A, N, 3): what taken_values(joint_values(...)) gives,
         scoring only each row's one sensor where the per-sensor network allows it."""
-        if not (isinstance(net, SensorQNets) and self.config.head == "flat"):
+        if not (isinstance(net, SensorQNets) and self.flat_layout):
             return self.taken_values(self.joint_values(net, x, penalty), action)
         ls = self.heads[2]
         rows = net.forward_at(x, action[..., 0])  # (A, N, M * L)
@@ -396,7 +405,7 @@ class DqnLearner:
                 next_value = self.values_at(self.q_target, xn, best, penalty)
             else:
                 target_values = self.joint_values(self.q_target, xn, penalty)
-                if cfg.head == "flat":
+                if self.flat_layout:
                     q = target_values[0]
                     next_value = q.reshape(*q.shape[:2], -1).min(dim=-1).values
                 else:
@@ -558,7 +567,7 @@ class DqnGreedyModule(torch.nn.Module):
     def __init__(self, learner: DqnLearner) -> None:
         super().__init__()
         cfg = learner.config
-        self.flat = cfg.head == "flat"
+        self.flat = learner.flat_layout
         self.mask_unreachable = cfg.mask_unreachable
         self.work_conserving = cfg.work_conserving
         self.n_agents = learner.n_agents

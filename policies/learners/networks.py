@@ -106,7 +106,10 @@ class SensorQNets(nn.Module):
     "nobody" is scored from that context alone. Out: (A, N, (J + 1) * M * L), the joint
     (sensor, modulation, speed) values in the flat head's order; or, with `branching` widths
     (M, L), the factored head's (A, N, (J + 1) + M + L): one value per sensor (and "nobody")
-    plus modulation and speed values from the context. Learning one scorer for all
+    plus modulation and speed values from the context; or, with `additive` widths (M, L), the
+    flat head's layout with each row's values the sum Q(j) + Q(j, m) + Q(j, l) of 1 + M + L
+    outputs of that row (a branching head inside each sensor's row, so the modulation and
+    speed that pay can differ by sensor). Learning one scorer for all
     sensors instead of J separate output rows is what makes the sensor choice learnable from a
     few thousand episodes. Weights carry a leading agent dimension (or one copy and a one-hot
     UAV id) and every product broadcasts over it, so this also exports to ONNX as is."""
@@ -122,18 +125,24 @@ class SensorQNets(nn.Module):
         shared: bool,
         generator: torch.Generator | None = None,
         branching: tuple[int, int] | None = None,
+        additive: tuple[int, int] | None = None,
     ) -> None:
         super().__init__()
         if len(hidden) != 2:
             raise ValueError("the per-sensor network has two hidden layers")
+        if branching and additive:
+            raise ValueError("a head is branching or additive, not both")
+        if additive and additive[0] * additive[1] != out_per_sensor:
+            raise ValueError(f"additive widths {additive} do not make {out_per_sensor} outputs")
         self.n_agents = n_agents
         self.shared = shared
         self.own = own_features
         self.per = per_sensor_features
         self.n_sensors = n_sensors
         self.branching = branching
+        self.additive = additive
         self.out_per_sensor = 1 if branching else out_per_sensor
-        out_per_sensor = self.out_per_sensor
+        out_per_sensor = 1 if branching else (1 + sum(additive) if additive else out_per_sensor)
         copies = 1 if shared else n_agents
         h1, h2 = hidden
         own_in = own_features + (n_agents if shared else 0)
@@ -177,12 +186,21 @@ class SensorQNets(nn.Module):
         if self.branching:
             q_rest = ctx2 @ self.wb + self.bb[:, None]  # (A, N, M + L)
             return torch.cat([q[..., 0], q_rest], dim=-1)
-        return q.reshape(a, n, (j + 1) * self.out_per_sensor)
+        return self._rows(q).reshape(a, n, (j + 1) * self.out_per_sensor)
+
+    def _rows(self, q: torch.Tensor) -> torch.Tensor:
+        """(..., out) the scorer's outputs of a row -> (..., M * L) its flat-layout values."""
+        if not self.additive:
+            return q
+        m, ls = self.additive
+        joint = q[..., :1, None] + q[..., 1 : 1 + m, None] + q[..., None, 1 + m :]
+        return joint.reshape(*q.shape[:-1], m * ls)
 
     def forward_at(self, x: torch.Tensor, sensor: torch.Tensor) -> torch.Tensor:
-        """The flat head's values of one sensor row per input, (A, N, out): `sensor` (A, N)
-        in 0..J (J: "nobody"). The same numbers as forward's, without scoring the other
-        sensors' outputs; what the TD loss needs of the taken action and of the target."""
+        """The flat layout's values (flat or additive head) of one sensor row per input,
+        (A, N, M * L): `sensor` (A, N) in 0..J (J: "nobody"). The same numbers as forward's,
+        without scoring the other sensors' outputs; what the TD loss needs of the taken action
+        and of the target."""
         if self.branching:
             raise ValueError("forward_at is for the flat head")
         a, n, _ = x.shape
@@ -192,4 +210,4 @@ class SensorQNets(nn.Module):
         chosen = torch.gather(h2, 2, index)[:, :, 0]  # (A, N, h2)
         q_sensor = chosen @ self.w3 + self.b3[:, None]
         q_nobody = ctx2 @ self.wn + self.bn[:, None]
-        return torch.where((sensor == j)[..., None], q_nobody, q_sensor)
+        return self._rows(torch.where((sensor == j)[..., None], q_nobody, q_sensor))

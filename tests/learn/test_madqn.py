@@ -58,7 +58,11 @@ def test_the_chosen_motion_is_the_velocity_the_uavs_fly(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     "changes",
-    [{}, {"head": "branching", "share_parameters": True, "motion_headings": 6}],
+    [
+        {},
+        {"head": "branching", "share_parameters": True, "motion_headings": 6},
+        {"head": "additive", "motion_speeds": [0.5, 1.0]},
+    ],
 )
 def test_the_exported_madqn_file_chooses_the_learners_actions(
     tmp_path: Path, changes: dict

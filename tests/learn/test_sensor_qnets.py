@@ -45,12 +45,37 @@ def plain_forward(net: SensorQNets, x: torch.Tensor) -> torch.Tensor:
     if net.branching:
         q_rest = (ctx2[..., None, :] @ w(net.wb))[..., 0, :] + b(net.bb)[..., 0, :]
         return torch.cat([q[..., 0], q_rest[:, :, 0]], dim=-1)
+    if net.additive:  # each row's Q(j) + Q(j, m) + Q(j, l), m major
+        m, ls = net.additive
+        joint = torch.stack(
+            [
+                q[..., 0] + q[..., 1 + mi] + q[..., 1 + m + li]
+                for mi in range(m)
+                for li in range(ls)
+            ],
+            dim=-1,
+        )
+        return joint.reshape(a, n, -1)
     return q.reshape(a, n, -1)
 
 
-def make_net(shared: bool, branching: tuple[int, int] | None, out: int = 5) -> SensorQNets:
+def make_net(
+    shared: bool,
+    branching: tuple[int, int] | None,
+    out: int = 6,
+    additive: tuple[int, int] | None = None,
+) -> SensorQNets:
     net = SensorQNets(
-        3, OWN, PER, J, (7, 5), out, shared, torch.Generator().manual_seed(1), branching
+        3,
+        OWN,
+        PER,
+        J,
+        (7, 5),
+        out,
+        shared,
+        torch.Generator().manual_seed(1),
+        branching,
+        additive,
     )
     return net.double()
 
@@ -61,11 +86,13 @@ def inputs(seed: int, n: int = 4) -> torch.Tensor:
 
 
 @pytest.mark.parametrize("shared", [True, False])
-@pytest.mark.parametrize("branching", [None, (2, 3)])
-def test_the_network_computes_its_definition(
-    shared: bool, branching: tuple[int, int] | None
-) -> None:
-    net = make_net(shared, branching)
+@pytest.mark.parametrize("head", ["flat", "branching", "additive"])
+def test_the_network_computes_its_definition(shared: bool, head: str) -> None:
+    net = make_net(
+        shared,
+        (2, 3) if head == "branching" else None,
+        additive=(2, 3) if head == "additive" else None,
+    )
     x = inputs(2)
     torch.testing.assert_close(net(x), plain_forward(net, x), rtol=1e-12, atol=1e-12)
     grads = torch.autograd.grad(net(x).square().sum(), list(net.parameters()))
@@ -75,15 +102,18 @@ def test_the_network_computes_its_definition(
 
 
 @pytest.mark.parametrize("shared", [True, False])
-def test_one_rows_values_and_gradients_are_the_full_outputs(shared: bool) -> None:
-    net = make_net(shared, None)
+@pytest.mark.parametrize("additive", [None, (3, 2)])
+def test_one_rows_values_and_gradients_are_the_full_outputs(
+    shared: bool, additive: tuple[int, int] | None
+) -> None:
+    net = make_net(shared, None, additive=additive)
     x = inputs(3, n=8)
     sensor = torch.tensor([[0, 6, 5, 2, 6, 1, 3, 4]] * 3)  # 6 = J: "nobody"
-    full = net(x).reshape(3, 8, J + 1, 5)
-    want = torch.gather(full, 2, sensor[:, :, None, None].expand(3, 8, 1, 5))[:, :, 0]
+    full = net(x).reshape(3, 8, J + 1, 6)
+    want = torch.gather(full, 2, sensor[:, :, None, None].expand(3, 8, 1, 6))[:, :, 0]
     got = net.forward_at(x, sensor)
     torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
-    weights = torch.linspace(-1, 1, 5, dtype=torch.float64)
+    weights = torch.linspace(-1, 1, 6, dtype=torch.float64)
     g_got = torch.autograd.grad((got * weights).sum(), list(net.parameters()))
     g_want = torch.autograd.grad((want * weights).sum(), list(net.parameters()))
     for a, b in zip(g_got, g_want, strict=True):
@@ -95,10 +125,35 @@ def test_a_branching_network_has_no_one_row_values() -> None:
         make_net(True, (2, 3)).forward_at(inputs(4), torch.zeros(3, 4, dtype=torch.int64))
 
 
-@pytest.mark.parametrize("algo", ["madrl_sa", "drl_sa"])
-def test_the_update_takes_the_values_that_the_full_output_gives(algo: str) -> None:
+def test_additive_widths_must_make_the_rows_outputs() -> None:
+    with pytest.raises(ValueError, match=r"additive widths \(2, 2\) do not make 6 outputs"):
+        make_net(True, None, additive=(2, 2))
+    with pytest.raises(ValueError, match="branching or additive, not both"):
+        make_net(True, (2, 3), additive=(2, 3))
+
+
+def test_an_additive_rows_best_modulation_and_speed_differ_by_sensor() -> None:
+    """What the branching head cannot express: each sensor's row has its own best
+    (modulation, speed), and the row's values are additive in the two."""
+    net = make_net(True, None, additive=(3, 2))
+    with torch.no_grad():
+        net.w3.normal_(generator=torch.Generator().manual_seed(7))
+    q = net(inputs(5, n=6)).reshape(3, 6, J + 1, 3, 2)
+    torch.testing.assert_close(
+        q[..., 1:, 1:] - q[..., 1:, :1] - q[..., :1, 1:] + q[..., :1, :1],
+        torch.zeros_like(q[..., 1:, 1:]),
+        rtol=0,
+        atol=1e-12,
+    )
+    best = q.reshape(3, 6, J + 1, 6).argmin(dim=-1)
+    assert len(torch.unique(best[:, :, :J])) > 1
+
+
+@pytest.mark.parametrize(("algo", "head"), [("madrl_sa", "flat"), ("drl_sa", "flat"),
+                                           ("madrl_sa", "additive")])  # fmt: skip
+def test_the_update_takes_the_values_that_the_full_output_gives(algo: str, head: str) -> None:
     scenario = load_scenario(ROOT / "scenarios" / "demo.yaml")
-    config = DqnConfig(**{**PRESETS[algo], "head": "flat"})  # forward_at is the flat head's
+    config = DqnConfig(**{**PRESETS[algo], "head": head})  # forward_at is the flat layout's
     agent = DqnLearner(scenario, config, seed=0, device="cpu")
     rng = np.random.default_rng(5)
     a, n, j = agent.n_agents, 16, agent.n_sensors

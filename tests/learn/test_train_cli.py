@@ -80,7 +80,8 @@ def test_an_algorithm_of_the_other_problem_is_refused(
     [
         ("n_stepp: 3\n", "unknown field 'n_stepp'"),
         ("n_step: three\n", "field 'n_step': expected an integer"),
-        ("head: wide\n", "head must be 'flat' or 'branching'"),
+        ("head: wide\n", "head must be 'flat', 'branching' or 'additive'"),
+        ("head: additive\narchitecture: mlp\n", "head 'additive' needs architecture 'per_sensor'"),
         ("learning_rate: .nan\n", "expected a finite number"),
         ("hidden: [64, true]\n", "expected a list of integers"),
         ("motion_speeds: [0.5, fast]\n", "field 'motion_speeds': expected a list of numbers"),

@@ -53,7 +53,7 @@ def test_allowed_sensors_keeps_nobody_only_without_a_sensor_in_range(short_demo:
     assert plain.allowed_sensors(mask)[0, 1, j]
 
 
-@pytest.mark.parametrize("head", ["flat", "branching"])
+@pytest.mark.parametrize("head", ["flat", "branching", "additive"])
 def test_acting_never_idles_beside_a_sensor(short_demo: Path, head: str) -> None:
     feats, mask = features_and_masks(short_demo, 600)
     mask[::5, :, :-1] = False  # out of every sensor's range (the demo's fields are dense)
