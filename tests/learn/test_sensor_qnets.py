@@ -65,18 +65,8 @@ def make_net(
     out: int = 6,
     additive: tuple[int, int] | None = None,
 ) -> SensorQNets:
-    net = SensorQNets(
-        3,
-        OWN,
-        PER,
-        J,
-        (7, 5),
-        out,
-        shared,
-        torch.Generator().manual_seed(1),
-        branching,
-        additive,
-    )
+    generator = torch.Generator().manual_seed(1)
+    net = SensorQNets(3, OWN, PER, J, (7, 5), out, shared, generator, branching, additive)
     return net.double()
 
 
