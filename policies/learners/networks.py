@@ -142,7 +142,8 @@ class SensorQNets(nn.Module):
         self.branching = branching
         self.additive = additive
         self.out_per_sensor = 1 if branching else out_per_sensor
-        out_per_sensor = 1 if branching else (1 + sum(additive) if additive else out_per_sensor)
+        # the scorer's outputs per row; _rows turns an additive row into its M * L values
+        scorer_width = 1 if branching else (1 + sum(additive) if additive else out_per_sensor)
         copies = 1 if shared else n_agents
         h1, h2 = hidden
         own_in = own_features + (n_agents if shared else 0)
@@ -153,8 +154,8 @@ class SensorQNets(nn.Module):
         d_in = own_in + per_sensor_features
         self.w1, self.b1 = param(d_in, d_in, h1), param(d_in, h1)
         self.w2, self.u2, self.b2 = param(2 * h1, h1, h2), param(2 * h1, h1, h2), param(2 * h1, h2)
-        self.w3, self.b3 = param(h2, h2, out_per_sensor), param(h2, out_per_sensor)
-        self.wn, self.bn = param(h2, h2, out_per_sensor), param(h2, out_per_sensor)
+        self.w3, self.b3 = param(h2, h2, scorer_width), param(h2, scorer_width)
+        self.wn, self.bn = param(h2, h2, scorer_width), param(h2, scorer_width)
         if branching:
             self.wb, self.bb = param(h2, h2, sum(branching)), param(h2, sum(branching))
 
