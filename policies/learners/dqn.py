@@ -12,13 +12,14 @@ as the time since any UAV last visited each sensor), a target network copied fro
   2 hidden layers of 400 and 300 ReLU units, lr 1e-3, discount 0.99, batch 100, squared TD
   error, epsilon 0.05, one update per frame, one world at a time.
 - `madrl_sa` (the default) is the same family with each change a switch of DqnConfig: the
-  per-sensor network, each UAV's own cost, masking unreachable sensors when acting and in the
+  per-sensor network with each sensor's row valued as Q(j) + Q(j, m) + Q(j, l) (`head:
+  additive`), each UAV's own cost, masking unreachable sensors when acting and in the
   TD target, never scheduling nobody while a sensor is in range, double DQN, 3-step returns,
   decaying epsilon, B worlds stepped at once, and parameter sharing: one network for every
   UAV with a one-hot UAV id in its input (each UAV still acts on its own state and learns
-  from its own cost). A factored (branching) head Q = Q_sensor + Q_modulation + Q_speed is
-  a switch too, and so is the same sum inside each sensor's row of the per-sensor network
-  (`head: additive`; docs/results.md, the ablation).
+  from its own cost). The thesis' flat head (one value per joint action) and a factored
+  (branching) head Q = Q_sensor + Q_modulation + Q_speed for the whole field are switches
+  too (docs/results.md, the ablation).
 - `drl_sa` is the thesis' single-agent baseline: the same DQN with the visit records removed
   from its input and one network per UAV, so each UAV learns as if alone.
 - `madqn` is the thesis' ch. 4 baseline on the AoI problem, "each agent running DQN
@@ -153,7 +154,8 @@ class DqnConfig:
             (self.head in ("flat", "branching", "additive"),
              "head must be 'flat', 'branching' or 'additive'"),
             (self.head != "additive" or self.architecture == "per_sensor",
-             "head 'additive' needs architecture 'per_sensor'"),
+             "head 'additive' needs architecture 'per_sensor' (with 'mlp': head 'flat' or "
+             "'branching')"),
             (self.architecture in ("mlp", "per_sensor"),
              "architecture must be 'mlp' or 'per_sensor'"),
             (len(self.sensor_hidden) == 2 and all(1 <= h <= 4096 for h in self.sensor_hidden),
@@ -189,7 +191,7 @@ class DqnConfig:
 
 PRESETS: dict[str, dict[str, Any]] = {
     "madrl_sa": dict(
-        architecture="per_sensor", head="flat", cost_signal="local", visit_records=True,
+        architecture="per_sensor", head="additive", cost_signal="local", visit_records=True,
         mask_unreachable=True, work_conserving=True, double_dqn=True, n_step=3,
         share_parameters=True, batching="vmap", num_envs=4, updates_per_step=2,
         target_update_every=250,
@@ -201,7 +203,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         num_envs=1, buffer_size=1_000_000, target_update_every=100,
     ),
     "drl_sa": dict(
-        architecture="per_sensor", head="flat", cost_signal="local", visit_records=False,
+        architecture="per_sensor", head="additive", cost_signal="local", visit_records=False,
         mask_unreachable=True, work_conserving=True, double_dqn=True, n_step=3,
         share_parameters=False, batching="vmap", num_envs=4, updates_per_step=2,
         target_update_every=250,

@@ -46,8 +46,9 @@ def observations(sc, n: int) -> Observation:
     [("madrl_sa", {}), ("madrl_sa_thesis", {"num_envs": 2}), ("drl_sa", {}),
      ("madrl_sa", {"architecture": "mlp", "head": "branching", "share_parameters": False}),
      ("madrl_sa", {"head": "branching", "share_parameters": False}),
-     ("madrl_sa", {"head": "additive"}), ("drl_sa", {"head": "additive"}),
-     ("madrl_sa", {"architecture": "mlp", "share_parameters": True, "batching": "loop"}),
+     ("madrl_sa", {"head": "flat"}), ("drl_sa", {"head": "flat"}),
+     ("madrl_sa", {"architecture": "mlp", "head": "flat", "share_parameters": True,
+                   "batching": "loop"}),
      ("madrl_sa", {"work_conserving": False}),
      ("drl_sa", {"work_conserving": True, "head": "branching", "mask_unreachable": False})],
 )  # fmt: skip

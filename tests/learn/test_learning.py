@@ -1,10 +1,11 @@
 """MADRL-SA learns, with a fixed seed and budget: its greedy policy loses fewer packets than
 uniformly random (masked) actions on the same evaluation episodes.
 
-- In the default suite (about 20 s): 200 episodes of a 40-frame copy of the demo with a
+- In the default suite (about 40 s): 200 episodes of a 40-frame copy of the demo with a
   small, short-sighted configuration (gamma 0.9, one-step targets, 4 updates per step). It
-  learns the channel first: a quarter of random's fading losses; its overflow is still
-  random's or worse, so its total is only somewhat below random's.
+  learns the channel first: with the default additive head, 0.43-0.53 of random's fading
+  losses and 0.65-0.81 of its total over training seeds 0-3 (the flat head, the default
+  until 2026-12-22: a quarter of random's fading, its overflow random's or worse).
 - Slow (about 5 minutes): the default `madrl_sa` for 300 episodes of the full demo.
 
 docs/results.md has the full runs' curves; tests/learn/test_shipped_policy.py checks the
@@ -77,7 +78,7 @@ def test_a_short_madrl_sa_run_learns_the_channel_and_beats_random_actions(
     learned = summarise(run_episodes(sc, str(policy), EVAL_EPISODES, EVAL_SEED, progress=False))
     loss = learned["packet_loss"]
     random_loss = random_policy_losses(sc, EVAL_EPISODES, EVAL_SEED)
-    assert loss["fading"] < 0.5 * random_loss["fading"], (loss, random_loss)
+    assert loss["fading"] < 0.7 * random_loss["fading"], (loss, random_loss)
     assert loss["total"] < 0.95 * random_loss["total"], (loss, random_loss)
 
 

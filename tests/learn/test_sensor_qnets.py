@@ -140,7 +140,8 @@ def test_an_additive_rows_best_modulation_and_speed_differ_by_sensor() -> None:
 
 
 @pytest.mark.parametrize(("algo", "head"), [("madrl_sa", "flat"), ("drl_sa", "flat"),
-                                           ("madrl_sa", "additive")])  # fmt: skip
+                                           ("madrl_sa", "additive"),
+                                           ("drl_sa", "additive")])  # fmt: skip
 def test_the_update_takes_the_values_that_the_full_output_gives(algo: str, head: str) -> None:
     scenario = load_scenario(ROOT / "scenarios" / "demo.yaml")
     config = DqnConfig(**{**PRESETS[algo], "head": head})  # forward_at is the flat layout's

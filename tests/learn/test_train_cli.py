@@ -28,7 +28,7 @@ def test_a_run_folder_holds_config_metrics_curve_checkpoints_and_policy(
                      "--config", str(cfg), "--out", str(out)) == 0  # fmt: skip
     config = json.loads((out / "config.json").read_text())
     assert config["algo"] == "madrl_sa" and config["seed"] == 3 and config["episodes"] == 4
-    assert config["config"]["hidden"] == [64, 64] and config["config"]["head"] == "flat"
+    assert config["config"]["hidden"] == [64, 64] and config["config"]["head"] == "additive"
     assert config["config"]["architecture"] == "per_sensor"
     assert config["scenario"]["name"] == "demo_short"
     assert "uasnet train" in config["command"] and config["config_docs"]["n_step"]
@@ -82,6 +82,7 @@ def test_an_algorithm_of_the_other_problem_is_refused(
         ("n_step: three\n", "field 'n_step': expected an integer"),
         ("head: wide\n", "head must be 'flat', 'branching' or 'additive'"),
         ("head: additive\narchitecture: mlp\n", "head 'additive' needs architecture 'per_sensor'"),
+        ("architecture: mlp\n", "(with 'mlp': head 'flat' or 'branching')"),
         ("learning_rate: .nan\n", "expected a finite number"),
         ("hidden: [64, true]\n", "expected a list of integers"),
         ("motion_speeds: [0.5, fast]\n", "field 'motion_speeds': expected a list of numbers"),
