@@ -72,7 +72,8 @@ class Algorithm:
 ALGORITHMS: dict[str, Algorithm] = {
     "madrl_sa": Algorithm(
         "madrl_sa", Problem.PACKET_LOSS, dqn.DqnConfig, dqn.PRESETS["madrl_sa"],
-        "MADRL-SA, the best variant (per-sensor net, own cost, masking, double DQN, shared net)",
+        "MADRL-SA, the best variant (per-sensor net, additive head, own cost, masking, double "
+        "DQN, shared net)",
     ),
     "madrl_sa_thesis": Algorithm(
         "madrl_sa_thesis", Problem.PACKET_LOSS, dqn.DqnConfig, dqn.PRESETS["madrl_sa_thesis"],
