@@ -3,9 +3,12 @@ that the DQN update takes against the full output."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 import torch
+from torch.utils.flop_counter import FlopCounterMode
 
 from policies.learners.dqn import PRESETS, DqnConfig, DqnLearner
 from policies.learners.networks import SensorQNets
@@ -163,3 +166,32 @@ def test_the_update_takes_the_values_that_the_full_output_gives(algo: str, head:
         want = agent.taken_values(agent.joint_values(agent.q, x, penalty), action)
         got = agent.values_at(agent.q, x, action, penalty)
     torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+
+
+def matmul_flops(step: Callable[[], object]) -> int:
+    with FlopCounterMode(display=False) as counter:
+        step()
+    return int(counter.get_total_flops())
+
+
+@pytest.mark.parametrize("shared", [True, False])
+@pytest.mark.parametrize("additive", [None, (3, 2)])
+def test_the_products_with_the_own_features_and_the_unused_rows_are_skipped(
+    shared: bool, additive: tuple[int, int] | None
+) -> None:
+    """The speed-up without a clock: the matrix-product FLOPs are those of the first layer's
+    own-features product formed once per input (not once per sensor), and forward_at scores
+    one sensor row and "nobody" instead of all J + 1 (benchmarks/compute_floor.py counts the
+    same way)."""
+    net = make_net(shared, None, additive=additive)
+    a, n, (h1, h2) = 3, 4, (7, 5)
+    own_in = OWN + (a if shared else 0)
+    scorer = 1 + sum(additive) if additive else 6
+    x = inputs(6, n=n)
+    hidden = 2 * a * n * ((own_in + J * PER) * h1 + (J + 1) * h1 * h2)
+    with torch.no_grad():
+        assert matmul_flops(lambda: net(x)) == hidden + 2 * a * n * (J + 1) * h2 * scorer
+        sensor = torch.zeros(a, n, dtype=torch.int64)
+        assert (
+            matmul_flops(lambda: net.forward_at(x, sensor)) == hidden + 2 * a * n * 2 * h2 * scorer
+        )
