@@ -27,7 +27,6 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -37,15 +36,19 @@ from torch.utils.flop_counter import FlopCounterMode
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from learner_common import learner_parser, learner_setup  # noqa: E402
+from learner_common import (  # noqa: E402
+    THESIS_EPISODES,
+    filled_dqn_learner,
+    learner_parser,
+    learner_setup,
+)
 from sitl_common import emit, environment  # noqa: E402
 
 from policies.envs import make_vector_env  # noqa: E402
-from policies.learners.dqn import DqnConfig, DqnLearner  # noqa: E402
+from policies.learners.dqn import DqnConfig  # noqa: E402
 from policies.learners.mf_hppo import HppoConfig, HppoLearner  # noqa: E402
 from scenarios.schema import Scenario  # noqa: E402
 
-THESIS_EPISODES = {"packet_loss": 1_000, "aoi": 3_000}
 TARGET_MIN = 30
 
 
@@ -67,9 +70,7 @@ def median_seconds(step: Callable[[], object], repeats: int) -> float:
 
 def dqn_budget(sc: Scenario, cfg: DqnConfig, repeats: int) -> tuple[int, float, dict[str, Any]]:
     """The budget's FLOPs, the rate one update reaches, and the DQN figures to report."""
-    learner = DqnLearner(sc, replace(cfg, learning_starts=10**9), seed=0, device="cpu")
-    env = make_vector_env(sc, cfg.num_envs, seed=0)
-    learner.play_round(env, total_episodes=1)  # random play fills the replay memory
+    learner, env = filled_dqn_learner(sc, cfg)
     obs, info = env.reset(seed=1)
 
     def act() -> None:

@@ -1,15 +1,23 @@
 """What the learner benchmarks share: the --scenario / --algo / --out arguments and the
-scenario, algorithm and preset config they name."""
+scenario, algorithm and preset config they name, the thesis' episode budgets, and a DQN
+learner whose replay memory random play has filled."""
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from typing import Any
 
+from policies.envs import make_vector_env
+from policies.envs.vector import UasnetVectorEnv
 from policies.learners import runs
+from policies.learners.dqn import DqnConfig, DqnLearner
 from scenarios import load_scenario
 from scenarios.errors import UserError
 from scenarios.schema import Scenario
+
+THESIS_EPISODES = {"packet_loss": 1_000, "aoi": 3_000}
+"""The thesis' training episodes per seed, by problem."""
 
 
 def learner_parser(doc: str | None, scenario: str, algo: str) -> argparse.ArgumentParser:
@@ -29,3 +37,12 @@ def learner_setup(args: argparse.Namespace) -> tuple[Scenario, runs.Algorithm, A
     except UserError as err:
         raise SystemExit(f"error: {err}") from None
     return sc, algo, runs.make_config(algo, {}, args.algo)
+
+
+def filled_dqn_learner(sc: Scenario, cfg: DqnConfig) -> tuple[DqnLearner, UasnetVectorEnv]:
+    """A learner that never updates on its own (learning_starts out of reach) after one round
+    of random play has filled its replay memory, and the env it played on."""
+    learner = DqnLearner(sc, replace(cfg, learning_starts=10**9), seed=0, device="cpu")
+    env = make_vector_env(sc, learner.config.num_envs, seed=0)
+    learner.play_round(env, total_episodes=1)
+    return learner, env

@@ -32,11 +32,10 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from learner_common import learner_parser, learner_setup  # noqa: E402
+from learner_common import filled_dqn_learner, learner_parser, learner_setup  # noqa: E402
 from sitl_common import emit, environment  # noqa: E402
 
-from policies.envs import make_vector_env  # noqa: E402
-from policies.learners.dqn import DqnConfig, DqnLearner  # noqa: E402
+from policies.learners.dqn import DqnConfig  # noqa: E402
 from policies.learners.mf_hppo import HppoConfig, HppoLearner  # noqa: E402
 from policies.learners.networks import SensorQNets  # noqa: E402
 from scenarios.schema import Scenario  # noqa: E402
@@ -68,6 +67,9 @@ def plain_forward(net: SensorQNets, x: torch.Tensor) -> torch.Tensor:
     q = torch.cat([q_sensor, q_nobody[:, :, None, :]], dim=2)
     if net.branching:
         return torch.cat([q[..., 0], ctx2 @ net.wb + net.bb[:, None]], dim=-1)
+    if net.additive:  # each row's Q(j) + Q(j, m) + Q(j, l), m major
+        m, _ = net.additive
+        q = q[..., :1, None] + q[..., 1 : 1 + m, None] + q[..., None, 1 + m :]
     return q.reshape(a, n, -1)
 
 
@@ -89,9 +91,7 @@ def patch(nets: list[SensorQNets], plain: bool) -> None:
 
 
 def dqn_step(sc: Scenario, cfg: DqnConfig) -> Step:
-    learner = DqnLearner(sc, replace(cfg, learning_starts=10**9), seed=0, device="cpu")
-    env = make_vector_env(sc, learner.config.num_envs, seed=0)
-    learner.play_round(env, total_episodes=1)  # random play fills the replay memory
+    learner, _ = filled_dqn_learner(sc, cfg)
     nets = [n for n in (learner.q, learner.q_target) if isinstance(n, SensorQNets)]
     if not nets:
         raise SystemExit("this algorithm has no per-sensor network")

@@ -31,13 +31,11 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from learner_common import learner_parser, learner_setup  # noqa: E402
+from learner_common import THESIS_EPISODES, learner_parser, learner_setup  # noqa: E402
 from sitl_common import emit, environment  # noqa: E402
 
 from policies.envs.vector import UasnetVectorEnv  # noqa: E402
 from policies.learners import runs  # noqa: E402
-
-THESIS_EPISODES = {"packet_loss": 1_000, "aoi": 3_000}
 
 
 def main() -> None:
