@@ -17,7 +17,7 @@ and 11), in one run on this machine:
   the 30-minute target needs.
 
     python benchmarks/compute_floor.py [--scenario madrl_sa_paper] [--algo madrl_sa]
-        [--repeats 5] [--gemm-size 2048] [--out out.json]
+        [--config FILE.yaml] [--repeats 5] [--gemm-size 2048] [--out out.json]
     python benchmarks/compute_floor.py --scenario mfhppo_paper --algo mf_hppo
 """
 
@@ -50,6 +50,12 @@ from policies.learners.mf_hppo import HppoConfig, HppoLearner  # noqa: E402
 from scenarios.schema import Scenario  # noqa: E402
 
 TARGET_MIN = 30
+
+
+def significant(x: float, digits: int = 4) -> float:
+    """x to `digits` significant digits: the figures keep their precision on a small scenario
+    (a fraction of a TFLOP) as on the paper's."""
+    return float(f"{x:.{digits}g}")
 
 
 def counted_flops(step: Callable[[], object]) -> int:
@@ -89,11 +95,11 @@ def dqn_budget(sc: Scenario, cfg: DqnConfig, repeats: int) -> tuple[int, float, 
             "train_every": cfg.train_every,
             "updates_per_step": cfg.updates_per_step,
         },
-        "gflop_per_update": round(flops_update / 1e9, 3),
-        "gflop_per_act": round(flops_act / 1e9, 4),
+        "gflop_per_update": significant(flops_update / 1e9),
+        "gflop_per_act": significant(flops_act / 1e9),
         "updates_in_budget": updates,
         "acting_steps_in_budget": acting_steps,
-        "seconds_per_update": round(update_s, 4),
+        "seconds_per_update": significant(update_s),
     }
     return updates * flops_update + acting_steps * flops_act, flops_update / update_s, report
 
@@ -116,9 +122,9 @@ def hppo_budget(sc: Scenario, cfg: HppoConfig, repeats: int) -> tuple[int, float
             "epochs": cfg.epochs,
             "minibatches": cfg.minibatches,
         },
-        "gflop_per_round": round(flops_round / 1e9, 2),
+        "gflop_per_round": significant(flops_round / 1e9),
         "rounds_in_budget": rounds,
-        "seconds_per_round": round(round_s, 2),
+        "seconds_per_round": significant(round_s),
     }
     return rounds * flops_round, flops_round / round_s, report
 
@@ -143,16 +149,17 @@ def main() -> None:
             "benchmark": "compute_floor",
             "scenario": sc.name,
             "algo": algo.name,
+            "config_file": args.config,
             "agents": sc.fleet.count,
             "sensors": sc.sensors.count,
             "torch_threads": torch.get_num_threads(),
             "thesis_episodes": THESIS_EPISODES[sc.problem.value],
             **report,
-            "tflop_in_budget": round(total_flops / 1e12, 1),
-            "gemm_gflop_s": round(gemm_rate / 1e9, 1),
-            "training_gflop_s": round(step_rate / 1e9, 1),
-            "floor_min": round(total_flops / gemm_rate / 60, 1),
-            "required_gflop_s_for_target": round(total_flops / (TARGET_MIN * 60) / 1e9, 1),
+            "tflop_in_budget": significant(total_flops / 1e12),
+            "gemm_gflop_s": significant(gemm_rate / 1e9),
+            "training_gflop_s": significant(step_rate / 1e9),
+            "floor_min": significant(total_flops / gemm_rate / 60),
+            "required_gflop_s_for_target": significant(total_flops / (TARGET_MIN * 60) / 1e9),
             "target_min": TARGET_MIN,
             "environment": environment(),
         },

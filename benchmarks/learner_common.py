@@ -1,6 +1,7 @@
-"""What the learner benchmarks share: the --scenario / --algo / --out arguments and the
-scenario, algorithm and preset config they name, the thesis' episode budgets, and a DQN
-learner whose replay memory random play has filled."""
+"""What the learner benchmarks share: the --scenario / --algo / --config / --out arguments and
+the scenario, algorithm and config they name (the preset, with a config file's changes as in
+`uasnet train --config`), the thesis' episode budgets, and a DQN learner whose replay memory
+random play has filled."""
 
 from __future__ import annotations
 
@@ -24,19 +25,26 @@ def learner_parser(doc: str | None, scenario: str, algo: str) -> argparse.Argume
     ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--scenario", default=scenario)
     ap.add_argument("--algo", default=algo)
-    ap.add_argument("--out")
+    ap.add_argument(
+        "--config", help="YAML file of config fields to change, as for `uasnet train --config`"
+    )
+    ap.add_argument("--out", help="also write the JSON here")
     return ap
 
 
 def learner_setup(args: argparse.Namespace) -> tuple[Scenario, runs.Algorithm, Any]:
-    """The scenario, the algorithm and its preset config (no overrides); bad names exit with
-    the loader's message."""
+    """The scenario, the algorithm and its config: the preset with --config's changes. Bad
+    names, fields and values exit with the loader's message."""
     try:
         sc = load_scenario(args.scenario)
         algo = runs.algorithm(args.algo, sc)
+        overrides = runs.read_config_file(args.config) if args.config else {}
+        source = args.config or args.algo
+        cfg = runs.make_config(algo, overrides, source)
+        runs.check_fits(algo, sc, cfg, source)
     except UserError as err:
         raise SystemExit(f"error: {err}") from None
-    return sc, algo, runs.make_config(algo, {}, args.algo)
+    return sc, algo, cfg
 
 
 def filled_dqn_learner(sc: Scenario, cfg: DqnConfig) -> tuple[DqnLearner, UasnetVectorEnv]:

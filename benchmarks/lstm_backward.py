@@ -8,7 +8,8 @@ training sequences) at a scenario's sizes, with the LSTM run two ways in the sam
 Prints seconds per pass (the median of --repeats), their ratio, and how far the two
 passes' outputs and gradients are apart (the outputs must be equal).
 
-    python benchmarks/lstm_backward.py [--scenario mfhppo_paper] [--repeats 5] [--out out.json]
+    python benchmarks/lstm_backward.py [--scenario mfhppo_paper] [--config FILE.yaml]
+        [--repeats 5] [--out out.json]
 """
 
 from __future__ import annotations
@@ -85,6 +86,7 @@ def main() -> None:
             "benchmark": "lstm_backward",
             "scenario": sc.name,
             "algo": algo.name,
+            "config_file": args.config,
             "agents": learner.n_agents,
             "sequence_frames": length,
             "sequences_per_minibatch": sequences,

@@ -11,11 +11,11 @@ ways in the same run:
 For a DQN algorithm (madrl_sa, drl_sa, madqn) it times one whole gradient step
 (DqnLearner.update, a replay memory filled by one round of random play); for MF-HPPO one
 minibatch pass (forward and backward through the actor-critic over whole training
-sequences). Prints seconds per step (the median of --repeats, the two alternating) and their
-ratio.
+sequences). Prints seconds per step (the median of --repeats, the two alternating), their
+ratio, and how far the two ways' outputs are apart on random inputs (they must agree).
 
     python benchmarks/sensor_network.py [--scenario madrl_sa_paper] [--algo madrl_sa]
-        [--repeats 5] [--out out.json]
+        [--config FILE.yaml] [--repeats 5] [--out out.json]
 """
 
 from __future__ import annotations
@@ -80,6 +80,25 @@ def plain_at(net: SensorQNets, x: torch.Tensor, sensor: torch.Tensor) -> torch.T
     return torch.gather(q, 2, sensor[:, :, None, None].expand(a, n, 1, q.shape[-1]))[:, :, 0]
 
 
+def output_difference(nets: list[SensorQNets], rows: int = 8) -> float:
+    """The largest difference between the network's outputs (forward, and forward_at on random
+    sensors) and the plain computation's, on random inputs: the two ways must agree for the
+    timing to compare like with like."""
+    g = torch.Generator().manual_seed(1)
+    worst = 0.0
+    with torch.no_grad():
+        for net in nets:
+            a, width = net.n_agents, net.own + net.per * net.n_sensors
+            x = torch.rand(a, rows, width, generator=g)
+            sensor = torch.randint(0, net.n_sensors + 1, (a, rows), generator=g)
+            pairs = [(net(x), plain_forward(net, x))]
+            if not net.branching:
+                pairs.append((net.forward_at(x, sensor), plain_at(net, x, sensor)))
+            for fast, plain in pairs:
+                worst = max(worst, float((fast - plain).abs().max()))
+    return worst
+
+
 def patch(nets: list[SensorQNets], plain: bool) -> None:
     for net in nets:
         if plain:
@@ -139,13 +158,15 @@ def main() -> None:
             "benchmark": "sensor_network",
             "scenario": sc.name,
             "algo": algo.name,
+            "config_file": args.config,
             "step": "DqnLearner.update" if is_dqn else "MF-HPPO minibatch pass",
             "agents": sc.fleet.count,
             "sensors": sc.sensors.count,
             **sizes,
             "torch_threads": torch.get_num_threads(),
-            "seconds_per_step": {k: round(v, 4) for k, v in median.items()},
+            "seconds_per_step": {k: round(v, 6) for k, v in median.items()},
             "speed_up": round(median["plain"] / median["factored"], 2),
+            "max_output_difference": output_difference(nets),
             "environment": environment(),
         },
         args.out,

@@ -14,7 +14,7 @@ episodes of madrl_sa_paper; mf_hppo: 3,000 episodes of mfhppo_paper), with train
 least 1/4 of the env-alone rate.
 
     python benchmarks/train_throughput.py [--scenario madrl_sa_paper] [--algo madrl_sa]
-        [--episodes 16] [--out out.json]
+        [--config FILE.yaml] [--episodes 16] [--out out.json]
     python benchmarks/train_throughput.py --scenario mfhppo_paper --algo mf_hppo
     python benchmarks/train_throughput.py --scenario mfhppo_paper --algo madqn
 """
@@ -85,6 +85,7 @@ def main() -> None:
             "benchmark": "train_throughput",
             "scenario": sc.name,
             "algo": algo.name,
+            "config_file": args.config,
             "num_envs": b,
             "agents": agents,
             "torch_threads": torch.get_num_threads(),
