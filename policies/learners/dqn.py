@@ -280,7 +280,7 @@ class DqnLearner:
         self.q_target = copy.deepcopy(self.q)
         for p in self.q_target.parameters():
             p.requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.q.parameters(), lr=config.learning_rate)
+        self.optimizer = torch.optim.Adam(self.q.parameters(), lr=config.learning_rate, fused=True)
         rows = max(2, math.ceil(config.buffer_size / config.num_envs))
         self.replay = FrameReplay(
             rows, config.num_envs, self.n_agents, self.n_features, 3, self.n_sensors + 1

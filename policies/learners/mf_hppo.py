@@ -247,8 +247,8 @@ class HppoLearner:
         self.log_std = torch.nn.Parameter(
             torch.full((copies, 2), config.log_std_init, device=self.device)
         )
-        self.optimizer = torch.optim.Adam(
-            [*self.net.parameters(), self.log_std], lr=config.learning_rate, eps=1e-5
+        self.optimizer = torch.optim.Adam(  # fused: one pass over the 19M weights of mfhppo_paper
+            [*self.net.parameters(), self.log_std], lr=config.learning_rate, eps=1e-5, fused=True
         )
         self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), LEARNER_STREAM]))
         self.input_mask = torch.ones(self.n_features, device=self.device)
