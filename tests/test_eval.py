@@ -118,3 +118,29 @@ def test_the_trajectory_figure_draws_one_panel_per_scenario(
     bad = figure["main"](["aoi_demo", "--policy", "rsa", "--out", str(tmp_path / "x.png")])
     err = capsys.readouterr().err
     assert bad == 2 and "packet_loss problem" in err and not (tmp_path / "x.png").exists()
+
+
+def test_the_paper_learning_curves_draw_every_run_the_raw_figures_hold(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import runpy
+
+    figure = runpy.run_path(str(ROOT / "experiments" / "paper_learning_curves.py"))
+    wc = {
+        "config_changes": {"train_every": 2},  # not a run: no curve
+        "work_conserving_additive_head": {"training_cost_per_episode": [3.0, 2.0, 1.0]},
+        "drl_sa_additive_head_seed_1": {"training_cost_per_episode": [4.0, 3.0]},
+    }
+    (tmp_path / "madrl_sa_work_conserving.json").write_text(json.dumps({"madrl_sa_paper": wc}))
+    paper = {"training_cost_per_episode": {"madrl_sa": [5.0] * 30}}
+    (tmp_path / "madrl_sa_paper_results.json").write_text(json.dumps(paper))
+    out = tmp_path / "curves.png"
+    assert figure["main"](["--figures", str(tmp_path), "--out", str(out)]) == 0
+    assert "3 runs drawn" in capsys.readouterr().out
+    assert out.read_bytes()[:8] == PNG_MAGIC
+    mean = figure["trailing_mean"]([float(k) for k in range(30)])
+    assert mean[0] == 0 and mean[4] == 2 and mean[29] == sum(range(10, 30)) / 20
+    (tmp_path / "madrl_sa_paper_results.json").unlink()
+    assert figure["main"](["--figures", str(tmp_path), "--out", str(tmp_path / "x.png")]) == 2
+    assert "cannot read the raw figures" in capsys.readouterr().err
+    assert not (tmp_path / "x.png").exists()

@@ -170,7 +170,9 @@ class SensorQNets(nn.Module):
             agent_id = torch.eye(a, dtype=x.dtype, device=x.device)[:, None, :].expand(a, n, a)
             own = torch.cat([own, agent_id], dim=-1)
         own_in = own.shape[-1]
-        blocks = x[..., self.own :].reshape(a, n, self.per, j).transpose(-1, -2)  # (A, N, J, per)
+        # (A, N, J, per); the blocks are observations wherever this network is used (in MF-HPPO's
+        # actor x also holds the LSTM's outputs), so no gradient is formed for them
+        blocks = x[..., self.own :].detach().reshape(a, n, self.per, j).transpose(-1, -2)
         own_term = own @ self.w1[:, :own_in] + self.b1[:, None]  # (A, N, h1)
         h1 = (_per_agent(blocks, self.w1[:, own_in:]) + own_term[:, :, None]).relu_()
         context = (h1.sum(dim=2) * (1.0 / j)) @ self.u2 + self.b2[:, None]  # (A, N, h2)
