@@ -52,7 +52,8 @@ STYLES = ["-", "--", ":"]
 
 
 def curves(figures: Path) -> dict[str, dict[str, list[float]]]:
-    """(file, key) -> cost per training episode, for every run that has one."""
+    """file ("wc" or "paper") -> run key -> cost per training episode, for every run that has
+    one."""
     wc = json.loads((figures / "madrl_sa_work_conserving.json").read_text())["madrl_sa_paper"]
     paper = json.loads((figures / "madrl_sa_paper_results.json").read_text())
     return {
