@@ -57,7 +57,9 @@ def close(measured: float, expected: float, rel: float) -> bool:
 
 
 @pytest.mark.parametrize("algo", ["madrl_sa", "mf_hppo", "madqn"])
-def test_train_throughput(algo: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_train_throughput_projection_follows_from_its_rates(
+    algo: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     r = run_benchmark(
         "train_throughput", [*setup(tmp_path, algo), "--episodes", "4"], tmp_path, monkeypatch
     )
