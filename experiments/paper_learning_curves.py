@@ -16,7 +16,6 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
 
 import matplotlib
 
@@ -27,6 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from policies.learners.curves import moving_average  # noqa: E402
 from scenarios.files import atomic_path  # noqa: E402
 
 WINDOW = 20
@@ -66,14 +66,6 @@ def curves(figures: Path) -> dict[str, dict[str, list[float]]]:
     }
 
 
-def trailing_mean(cost: list[float]) -> np.ndarray[Any, np.dtype[np.float64]]:
-    c = np.cumsum(np.asarray(cost, dtype=np.float64))
-    n = np.arange(1, len(cost) + 1)
-    return (c - np.concatenate([np.zeros(WINDOW), c[:-WINDOW]])[: len(cost)]) / np.minimum(
-        n, WINDOW
-    )
-
-
 def draw(runs: dict[str, dict[str, list[float]]], out: Path) -> int:
     """The figure; returns the number of runs drawn."""
     fig, ax = plt.subplots(figsize=(11, 4.6))
@@ -87,7 +79,9 @@ def draw(runs: dict[str, dict[str, list[float]]], out: Path) -> int:
             if seed == 0:
                 ax.plot(x, cost, color=colour, alpha=0.2, linewidth=0.8)
             name = label if seed == 0 else f"{seeds_label}, seed {seed}"
-            ax.plot(x, trailing_mean(cost), color=colour, linestyle=STYLES[seed], label=name)
+            ax.plot(
+                x, moving_average(cost, WINDOW), color=colour, linestyle=STYLES[seed], label=name
+            )
             drawn += 1
     ax.set_xlabel("episode")
     ax.set_ylabel("packet loss per episode")

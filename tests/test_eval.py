@@ -138,7 +138,7 @@ def test_the_paper_learning_curves_draw_every_run_the_raw_figures_hold(
     assert figure["main"](["--figures", str(tmp_path), "--out", str(out)]) == 0
     assert "3 runs drawn" in capsys.readouterr().out
     assert out.read_bytes()[:8] == PNG_MAGIC
-    mean = figure["trailing_mean"]([float(k) for k in range(30)])
+    mean = figure["moving_average"]([float(k) for k in range(30)], figure["WINDOW"])
     assert mean[0] == 0 and mean[4] == 2 and mean[29] == sum(range(10, 30)) / 20
     (tmp_path / "madrl_sa_paper_results.json").unlink()
     assert figure["main"](["--figures", str(tmp_path), "--out", str(tmp_path / "x.png")]) == 2
