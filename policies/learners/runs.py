@@ -529,8 +529,9 @@ def _run(spec: RunSpec, run_dir: Path, resume: bool, progress: bool) -> Path:
     return export_learner(learner, spec, run_dir / "policy.onnx")
 
 
-def export(run_dir: str | Path, out: str | Path, checkpoint: int | None = None) -> Path:
-    """`uasnet export`: the policy of a run's checkpoint (default: the newest) as ONNX."""
+def load_run_learner(run_dir: str | Path, checkpoint: int | None = None) -> tuple[RunSpec, Any]:
+    """The RunSpec of RUN_DIR and its learner (on the CPU) at the checkpoint of episode
+    `checkpoint` (default: the newest)."""
     run_dir = Path(run_dir)
     spec = read_run(run_dir)
     spec.device = "cpu"
@@ -546,4 +547,10 @@ def export(run_dir: str | Path, out: str | Path, checkpoint: int | None = None) 
         )
     learner = make_learner(spec)
     learner.load_state_dict(load_checkpoint(checkpoints[checkpoint], spec))
+    return spec, learner
+
+
+def export(run_dir: str | Path, out: str | Path, checkpoint: int | None = None) -> Path:
+    """`uasnet export`: the policy of a run's checkpoint (default: the newest) as ONNX."""
+    spec, learner = load_run_learner(run_dir, checkpoint)
     return export_learner(learner, spec, out)
