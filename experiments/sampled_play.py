@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -34,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 from policies.envs.spaces import aoi_velocity_m_s  # noqa: E402
 from policies.evaluate import MAX_BATCH  # noqa: E402
 from policies.learners import runs  # noqa: E402
-from policies.runtime.features import encode, feature_size  # noqa: E402
+from policies.learners.export import TorchGreedyPolicy  # noqa: E402
 from scenarios.errors import UserError  # noqa: E402
 from scenarios.files import write_text  # noqa: E402
 from scenarios.loader import load_scenario  # noqa: E402
@@ -62,8 +61,8 @@ def play(
 ) -> dict[str, float]:  # fmt: skip
     """`episodes` evaluation episodes (`uasnet eval`'s seeds) of the learner's policy with
     the chosen parts sampled; the way's figures."""
-    module = runs.greedy_module(learner).eval()
-    state_width = int(getattr(learner, "state_width", 0))
+    module = runs.greedy_module(learner)
+    policy = TorchGreedyPolicy(module, scenario, "sampled_play", getattr(learner, "state_width", 0))
     std = learner.log_std.detach().exp().cpu().numpy().astype(np.float64)
     v_max_m_s = float(scenario.fleet.limits.v_max_m_s)
     j = scenario.sensors.count
@@ -77,21 +76,14 @@ def play(
     for start in range(0, episodes, MAX_BATCH):
         chunk = seeds[start : start + MAX_BATCH]
         world.reset(chunk)
-        state: torch.Tensor | None = None
+        policy.reset(chunk)
         previous: np.ndarray | None = None
         for k in range(world.frames):
             obs = world.observe()
-            x = encode(obs, scenario).reshape(-1, feature_size(obs.n_sensors))
             uav = np.asarray(obs.uav_index, dtype=np.int64).reshape(-1)
-            args = [torch.from_numpy(x), torch.from_numpy(uav)]
-            if state_width:
-                state = torch.zeros(x.shape[0], state_width) if state is None else state
-                args.append(state)
-            with torch.no_grad():
-                out = module(*args)
-            if state_width:
-                *out, state = out
-            logits, velocity_m_s = (np.asarray(o.numpy(), dtype=np.float64) for o in out)
+            out = policy.raw_outputs(obs)
+            logits = np.asarray(out["sensor_logits"], dtype=np.float64)
+            velocity_m_s = np.asarray(out["velocity_ne_m_s"], dtype=np.float64)
             u = np.clip(rng.random(logits.shape), 1e-12, 1 - 1e-12)
             noise = rng.standard_normal(velocity_m_s.shape)
             pick = (logits - np.log(-np.log(u)) if sample_sensor else logits).argmax(axis=-1)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import onnx
 import torch
+from numpy.typing import NDArray
 
 from policies.runtime.features import encode, feature_size
 from policies.runtime.onnx_policy import OUTPUTS, decode_outputs, format_metadata
@@ -87,6 +88,10 @@ class TorchGreedyPolicy:
         self._state = None
 
     def act(self, obs: Observation) -> Action:
+        return decode_outputs(self.scenario, self.raw_outputs(obs), obs.batch_shape)
+
+    def raw_outputs(self, obs: Observation) -> dict[str, NDArray[np.float32]]:
+        """The graph's outputs for `obs` by name (one row per UAV), the state carried on."""
         x = encode(obs, self.scenario).reshape(-1, feature_size(obs.n_sensors))
         idx = np.asarray(obs.uav_index, dtype=np.int64).reshape(-1)
         args = [torch.from_numpy(x), torch.from_numpy(idx)]
@@ -99,6 +104,4 @@ class TorchGreedyPolicy:
         if self.state_width:
             *out, self._state = out
         names = OUTPUTS[self.scenario.problem]
-        return decode_outputs(
-            self.scenario, {n: o.numpy() for n, o in zip(names, out, strict=True)}, obs.batch_shape
-        )
+        return {n: o.numpy() for n, o in zip(names, out, strict=True)}
