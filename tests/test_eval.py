@@ -144,3 +144,42 @@ def test_the_paper_learning_curves_draw_every_run_the_raw_figures_hold(
     assert figure["main"](["--figures", str(tmp_path), "--out", str(tmp_path / "x.png")]) == 2
     assert "cannot read the raw figures" in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
+
+
+def test_the_aoi_settings_figure_groups_each_settings_seeds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import runpy
+
+    figure = runpy.run_path(str(ROOT / "experiments" / "aoi_settings_curves.py"))
+
+    def run(setting: str, seed: int, curve: list[float], greedy_s: float) -> dict:
+        return {"thesis_setting": setting, "seed": seed, "training_aoi_per_episode_s": curve,
+                "greedy_mfhppo_paper": {"mean_aoi_s": greedy_s}}  # fmt: skip
+
+    runs = {
+        "team_s1": run("team reward", 1, [4.0, 4.0, 4.0], 12.0),
+        "base": run("nothing", 0, [3.0, 1.0], 7.0),
+        "team": run("team reward", 0, [2.0, 2.0], 10.0),
+    }
+    evaluation = {"mfhppo_paper": {"rstd": {"mean_aoi_s": 14.0}, "max_aoi": {"mean_aoi_s": 5.0}}}
+    results = {figure["BLOCK"]: {"runs": runs}, "evaluation": evaluation}
+    found = figure["settings"](results)
+    assert [s.label for s in found] == ["team reward", "nothing"]
+    assert found[0].seeds == [0, 1] and found[0].greedy_aoi_s == [10.0, 12.0]
+    # the seeds' trailing means over the episodes both have: (2, 2) and (4, 4)
+    assert figure["mean_curve"](found[0].training_aoi_s).tolist() == [3.0, 3.0]
+    assert figure["mean_curve"](found[1].training_aoi_s).tolist() == [3.0, 2.0]
+    (tmp_path / "aoi_paper_results.json").write_text(json.dumps(results))
+    out = tmp_path / "settings.png"
+    assert figure["main"](["--figures", str(tmp_path), "--out", str(out)]) == 0
+    assert "3 runs drawn" in capsys.readouterr().out
+    assert out.read_bytes()[:8] == PNG_MAGIC
+    del runs["base"]["seed"]
+    (tmp_path / "aoi_paper_results.json").write_text(json.dumps(results))
+    assert figure["main"](["--figures", str(tmp_path), "--out", str(tmp_path / "x.png")]) == 2
+    assert "cannot read the raw figures" in capsys.readouterr().err
+    (tmp_path / "aoi_paper_results.json").write_text(json.dumps({figure["BLOCK"]: {"runs": {}}}))
+    assert figure["main"](["--figures", str(tmp_path), "--out", str(tmp_path / "x.png")]) == 2
+    assert "no runs under" in capsys.readouterr().err
+    assert not (tmp_path / "x.png").exists()
