@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from policies.learners.curves import moving_average  # noqa: E402
-from scenarios.files import atomic_path  # noqa: E402
+from policies.plots import save_png  # noqa: E402
 
 WINDOW = 20
 """Episodes in the trailing mean."""
@@ -95,9 +95,7 @@ def draw(found: list[Setting], heuristics_s: dict[str, float], out: Path) -> int
     for ax in (left, right):
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
+    save_png(fig, out)
     return sum(len(s.seeds) for s in found)
 
 

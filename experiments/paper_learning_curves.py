@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from policies.learners.curves import moving_average  # noqa: E402
-from scenarios.files import atomic_path  # noqa: E402
+from policies.plots import save_png  # noqa: E402
 
 WINDOW = 20
 """Episodes in the trailing mean."""
@@ -93,9 +93,7 @@ def draw(runs: dict[str, dict[str, list[float]]], out: Path) -> int:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
     fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
+    save_png(fig, out)
     return drawn
 
 

@@ -15,7 +15,8 @@ from scenarios.files import atomic_path
 from scenarios.schema import Problem, Scenario
 
 
-def _save(fig: plt.Figure, target: Path) -> None:
+def save_png(fig: plt.Figure, target: Path) -> None:
+    """Write `fig` to `target` as PNG in one rename, then close it."""
     with atomic_path(target) as tmp:
         fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -50,7 +51,7 @@ def plot_trajectories(log: EpisodeLog, scenario: Scenario, target: Path, episode
     fig, ax = plt.subplots(figsize=(6.5, 6.0))
     draw_trajectories(ax, log, scenario, episode)
     ax.set_title(f"{scenario.name}: UAV tracks, episode {episode} (o = start)")
-    _save(fig, target)
+    save_png(fig, target)
 
 
 def plot_trajectory_panels(
@@ -63,7 +64,7 @@ def plot_trajectory_panels(
         draw_trajectories(ax, log, scenario, episode, legend=k == 0)
         ax.set_title(name, fontsize=10)
     fig.suptitle(title)
-    _save(fig, target)
+    save_png(fig, target)
 
 
 def plot_costs(log: EpisodeLog, scenario: Scenario, target: Path, label: str) -> None:
@@ -94,4 +95,4 @@ def plot_costs(log: EpisodeLog, scenario: Scenario, target: Path, label: str) ->
         axes[1].set_title("objective of this scenario: mean AoI")
     else:
         axes[0].set_title(axes[0].get_title() + "\nobjective: fading + overflow", fontsize=9)
-    _save(fig, target)
+    save_png(fig, target)
