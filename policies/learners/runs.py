@@ -249,6 +249,11 @@ def _checkpoints(run_dir: Path) -> dict[int, Path]:
     return {int(m.group(1)): p for p in folder.iterdir() if (m := CHECKPOINT_RE.match(p.name))}
 
 
+def checkpoint_episodes(run_dir: str | Path) -> list[int]:
+    """The training episodes at which RUN_DIR holds a checkpoint, in order."""
+    return sorted(_checkpoints(Path(run_dir)))
+
+
 def load_checkpoint(path: Path, spec: RunSpec) -> dict[str, Any]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
