@@ -87,10 +87,10 @@ def training_costs(run_dir: Path) -> list[float]:
         raise UserError(f"{path}: cannot read the training curve ({err!r})") from None
 
 
-def kept(previous: dict[str, Any] | None, header: dict[str, Any]) -> dict[str, Any]:
+def kept(previous: Any, header: dict[str, Any]) -> dict[str, Any]:
     """The entries of an earlier output worth keeping: those of the same run and settings,
     per scenario only where the scenario is unchanged."""
-    if previous is None or {k: previous.get(k) for k in header} != header:
+    if not isinstance(previous, dict) or {k: previous.get(k) for k in header} != header:
         return {}
     return {
         name: entry

@@ -109,6 +109,9 @@ def test_bad_input_is_one_clear_error(
     other = demo_copy(tmp_path, 10)
     assert main([str(run), "--out", out, "--scenario", str(other), "--quiet"]) == 2
     assert "checkpoint_curve: " in capsys.readouterr().err
+    Path(out).write_text("[1, 2]")  # JSON, but not a report: replaced, not a traceback
+    assert main([str(run), "--out", out, "--episodes", "2", "--every", "4", "--quiet"]) == 0
+    assert list(json.loads(Path(out).read_text())["scenarios"]["aoi_short"]["checkpoints"]) == ["4"]
     shutil.rmtree(run / "checkpoints")
     assert main([str(run), "--out", out]) == 2
     assert "no checkpoints yet" in capsys.readouterr().err
