@@ -23,7 +23,6 @@ dashed line.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 import tempfile
@@ -78,12 +77,10 @@ def chosen_checkpoints(run_dir: Path, every: int) -> list[int]:
 
 def training_costs(run_dir: Path) -> list[float]:
     """The training episodes' costs from metrics.csv, in episode order."""
-    path = run_dir / "metrics.csv"
     try:
-        with path.open(newline="") as f:
-            rows = sorted(csv.DictReader(f), key=lambda r: int(r["episode"]))
-        return [float(r["cost"]) for r in rows]
-    except (OSError, KeyError, ValueError) as err:
+        return [float(r["cost"]) for r in runs.read_metrics(run_dir)]
+    except (KeyError, ValueError) as err:
+        path = run_dir / "metrics.csv"
         raise UserError(f"{path}: cannot read the training curve ({err!r})") from None
 
 

@@ -20,7 +20,6 @@ fields changed (values read as YAML); `--config FILE` changes fields of every le
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import subprocess
 import sys
@@ -34,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from policies.learners.curves import plot_learning_curves  # noqa: E402
-from policies.learners.runs import COST_LABEL  # noqa: E402
+from policies.learners.runs import COST_LABEL, read_metrics  # noqa: E402
 from scenarios.files import write_json, write_text  # noqa: E402
 from scenarios.loader import load_scenario  # noqa: E402
 from scenarios.schema import Problem  # noqa: E402
@@ -119,7 +118,7 @@ def evaluate(scenario: str, policy: str, episodes: int, out: Path) -> list[dict]
 
 
 def wall_s(run: Path) -> float:
-    rows = list(csv.DictReader((run / "metrics.csv").open()))
+    rows = read_metrics(run)
     return float(rows[-1]["wall_s"]) if rows else 0.0
 
 
@@ -174,8 +173,7 @@ def main() -> None:
             episodes += evaluate(args.scenario, str(run / "policy.onnx"), args.eval_episodes,
                                  out / "eval" / f"{name}_s{seed}")  # fmt: skip
             walls.append(wall_s(run))
-            costs = [float(r["cost"]) for r in csv.DictReader((run / "metrics.csv").open())]
-            seed_curves.append(costs)
+            seed_curves.append([float(r["cost"]) for r in read_metrics(run)])
         n = min(len(c) for c in seed_curves)
         curves[name] = np.mean([c[:n] for c in seed_curves], axis=0).tolist()
         rows[name] = {**summary(problem, episodes), "train_wall_s": walls, "algo": algo,

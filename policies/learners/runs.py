@@ -307,13 +307,22 @@ def _write_metrics(run_dir: Path, rows: list[dict[str, Any]]) -> None:
     write_text(run_dir / "metrics.csv", buf.getvalue())
 
 
-def _read_metrics(run_dir: Path, upto: int) -> list[dict[str, Any]]:
-    path = run_dir / "metrics.csv"
+def read_metrics(run_dir: str | Path, upto: int | None = None) -> list[dict[str, str]]:
+    """RUN_DIR's metrics.csv rows in the order the run wrote them (episode order), those
+    before episode `upto` where given; none before the run's first episode."""
+    path = Path(run_dir) / "metrics.csv"
     if not path.is_file():
         return []
-    with path.open(encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh))
-    return [dict(r) for r in rows if r.get("episode", "").isdigit() and int(r["episode"]) < upto]
+    try:
+        with path.open(encoding="utf-8", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise UserError(f"{path}: cannot read the run's metrics ({exc})") from None
+    return [
+        dict(r)
+        for r in rows
+        if (r.get("episode") or "").isdigit() and (upto is None or int(r["episode"]) < upto)
+    ]
 
 
 def make_learner(spec: RunSpec) -> Any:
@@ -486,7 +495,7 @@ def _run(spec: RunSpec, run_dir: Path, resume: bool, progress: bool) -> Path:
             state["replay"] = replay["replay"]
         learner.load_state_dict(state)
         wall_before = float(state.get("wall_s", 0.0))
-        rows = _read_metrics(run_dir, learner.episodes_done)
+        rows = read_metrics(run_dir, learner.episodes_done)
     env.core.next_episode = learner.episodes_done
     rounds_per_checkpoint = max(1, math.ceil(cfg.checkpoint_every / cfg.num_envs))
     agents = spec.scenario.fleet.count

@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from policies.learners import runs
+from scenarios.errors import UserError
 from tests.learn.conftest import demo_copy, write_config
 from uasnet.cli import main
 
@@ -34,6 +35,7 @@ def test_a_run_folder_holds_config_metrics_curve_checkpoints_and_policy(
     assert "uasnet train" in config["command"] and config["config_docs"]["n_step"]
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     assert [int(r["episode"]) for r in rows] == [0, 1, 2, 3]
+    assert runs.read_metrics(out) == rows and runs.read_metrics(out, upto=2) == rows[:2]
     for r in rows:
         assert float(r["cost"]) == float(r["fading_loss"]) + float(r["overflow"])
         assert 0 <= float(r["epsilon"]) <= 1 and float(r["wall_s"]) >= 0
@@ -48,6 +50,15 @@ def test_a_run_folder_holds_config_metrics_curve_checkpoints_and_policy(
     # export of an earlier checkpoint
     assert main(["export", str(out), "--checkpoint", "2", "--out", str(tmp_path / "p2.onnx")]) == 0
     assert (tmp_path / "p2.onnx").is_file()
+
+
+def test_read_metrics_is_empty_before_a_first_episode_and_names_an_unreadable_file(
+    tmp_path: Path,
+) -> None:
+    assert runs.read_metrics(tmp_path) == []
+    (tmp_path / "metrics.csv").write_bytes(b"episode,cost\n0,\xff\xfe\n")
+    with pytest.raises(UserError, match=r"metrics\.csv: cannot read the run.s metrics"):
+        runs.read_metrics(tmp_path)
 
 
 @pytest.mark.parametrize(
