@@ -34,6 +34,7 @@ sys.path.insert(0, str(ROOT))
 
 from policies.learners.curves import plot_learning_curves  # noqa: E402
 from policies.learners.runs import COST_LABEL, read_metrics  # noqa: E402
+from scenarios.errors import UserError  # noqa: E402
 from scenarios.files import write_json, write_text  # noqa: E402
 from scenarios.loader import load_scenario  # noqa: E402
 from scenarios.schema import Problem  # noqa: E402
@@ -91,7 +92,10 @@ COLUMNS = {
 
 
 def uasnet(*args: str) -> None:
-    subprocess.run([sys.executable, "-m", "uasnet", *args], cwd=ROOT, check=True)
+    """Its own error message is already on stderr when it fails."""
+    code = subprocess.run([sys.executable, "-m", "uasnet", *args], cwd=ROOT).returncode
+    if code != 0:
+        raise UserError(f"`uasnet {' '.join(args)}` ended with exit status {code}")
 
 
 def train(scenario: str, algo: str, seed: int, episodes: int, run: Path, changes: dict) -> None:
@@ -124,18 +128,38 @@ def wall_s(run: Path) -> float:
 
 def parse_variant(spec: list[str]) -> tuple[str, str, dict[str, Any]]:
     if len(spec) < 2:
-        raise SystemExit(f"--variant needs NAME ALGO [FIELD=VALUE ...], got {spec}")
+        raise UserError(f"--variant needs NAME ALGO [FIELD=VALUE ...], got {spec}")
     name, algo, *pairs = spec
     changes: dict[str, Any] = {}
     for pair in pairs:
         key, eq, value = pair.partition("=")
         if not eq:
-            raise SystemExit(f"--variant {name}: expected FIELD=VALUE, got {pair!r}")
+            raise UserError(f"--variant {name}: expected FIELD=VALUE, got {pair!r}")
         changes[key] = yaml.safe_load(value)
     return name, algo, changes
 
 
-def main() -> None:
+def read_common_config(path: str | None) -> dict[str, Any]:
+    if path is None:
+        return {}
+    try:
+        common = yaml.safe_load(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise UserError(f"--config {path}: cannot read it ({err})") from None
+    if not isinstance(common, dict):
+        raise UserError(f"--config {path}: expected a mapping of config fields, got {common!r}")
+    return common
+
+
+def parse_seeds(text: str) -> list[int]:
+    try:
+        seeds = [int(s) for s in text.split(",")]
+    except ValueError:
+        raise UserError(f"--seeds {text!r}: expected comma-separated integers") from None
+    return seeds
+
+
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("scenario")
     ap.add_argument("--episodes", type=int, default=400, help="training episodes per run")
@@ -148,11 +172,20 @@ def main() -> None:
     ap.add_argument("--ablation", action="store_true", help="the default learner's switches")
     ap.add_argument("--no-heuristics", action="store_true")
     ap.add_argument("--out", required=True)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    try:
+        table(args)
+    except UserError as exc:
+        print(f"learner_table: {exc}", file=sys.stderr)
+        return exc.exit_code
+    return 0
+
+
+def table(args: argparse.Namespace) -> None:
     out = Path(args.out)
-    seeds = [int(s) for s in args.seeds.split(",")]
+    seeds = parse_seeds(args.seeds)
     problem = load_scenario(args.scenario).problem
-    common = yaml.safe_load(Path(args.config).read_text()) if args.config else {}
+    common = read_common_config(args.config)
     variants: dict[str, tuple[str, dict[str, Any]]] = (
         dict(ABLATION[problem])
         if args.ablation
@@ -202,4 +235,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
