@@ -58,7 +58,9 @@ def test_companions_fly_against_an_external_sitl_with_the_standalone_radio(
     scen.write_text(SHORT)
     taken: set[int] = set()
     api, gcs, radio = free_api_block(2, taken), free_gcs_port(2, taken), free_udp_block(2, taken)
-    speed = "5"
+    # x2, not faster: COM_OF_LOSS_T (1 s simulated) is then 0.5 s of wall time, which a
+    # companion descheduled on a loaded machine does not miss (at x5 it once did: 0.2 s)
+    speed = "2"
     fleet_log, radio_log = tmp_path / "fleet.log", tmp_path / "radio.log"
     fleet = _spawn(["sitl", "serve", str(scen), "--speedup", speed, "--api-base-port",
                     str(api), "--gcs-port", str(gcs), "--no-tlog"], fleet_log)  # fmt: skip
