@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from policies.learners.curves import plot_learning_curves  # noqa: E402
-from policies.learners.runs import COST_LABEL, read_metrics  # noqa: E402
+from policies.learners.runs import COST_LABEL, read_config_file, read_metrics  # noqa: E402
 from scenarios.errors import UserError  # noqa: E402
 from scenarios.files import write_json, write_text  # noqa: E402
 from scenarios.loader import load_scenario  # noqa: E402
@@ -139,18 +139,6 @@ def parse_variant(spec: list[str]) -> tuple[str, str, dict[str, Any]]:
     return name, algo, changes
 
 
-def read_common_config(path: str | None) -> dict[str, Any]:
-    if path is None:
-        return {}
-    try:
-        common = yaml.safe_load(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        raise UserError(f"--config {path}: cannot read it ({err})") from None
-    if not isinstance(common, dict):
-        raise UserError(f"--config {path}: expected a mapping of config fields, got {common!r}")
-    return common
-
-
 def parse_seeds(text: str) -> list[int]:
     try:
         seeds = [int(s) for s in text.split(",")]
@@ -185,7 +173,7 @@ def table(args: argparse.Namespace) -> None:
     out = Path(args.out)
     seeds = parse_seeds(args.seeds)
     problem = load_scenario(args.scenario).problem
-    common = read_common_config(args.config)
+    common = read_config_file(args.config) if args.config else {}
     variants: dict[str, tuple[str, dict[str, Any]]] = (
         dict(ABLATION[problem])
         if args.ablation

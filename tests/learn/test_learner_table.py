@@ -31,7 +31,7 @@ def test_bad_arguments_are_one_clear_error(
     assert main([scen, "--seeds", "0,one", "--out", out]) == 2
     assert "--seeds '0,one': expected comma-separated integers" in capsys.readouterr().err
     assert main([scen, "--config", str(tmp_path / "missing.yaml"), "--out", out]) == 2
-    assert "missing.yaml: cannot read it" in capsys.readouterr().err
+    assert "missing.yaml: config file not found" in capsys.readouterr().err
     listed = tmp_path / "listed.yaml"
     listed.write_text("- clip\n")
     assert main([scen, "--config", str(listed), "--out", out]) == 2
