@@ -106,8 +106,7 @@ def train(scenario: str, algo: str, seed: int, episodes: int, run: Path, changes
            "--out", str(run), "--device", "cpu", "--quiet"]  # fmt: skip
     if changes:
         cfg = run.parent / f"{run.name}.config.yaml"
-        cfg.parent.mkdir(parents=True, exist_ok=True)
-        cfg.write_text(yaml.safe_dump(changes))
+        write_text(cfg, yaml.safe_dump(changes))
         cmd += ["--config", str(cfg)]
     if (run / "config.json").is_file():
         cmd.append("--resume")

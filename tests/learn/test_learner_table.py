@@ -69,3 +69,17 @@ def test_an_unreadable_metrics_file_in_its_own_run_is_named(
     assert main(args) == 2
     err = capsys.readouterr().err
     assert f"learner_table: {run / 'metrics.csv'}: cannot read the run's metrics" in err
+
+
+def test_a_variant_trains_with_its_fields_in_a_file_beside_its_run(
+    tmp_path: Path, main: Callable[[list[str]], int], capfd: pytest.CaptureFixture[str]
+) -> None:
+    scen = str(aoi_copy(tmp_path, 10))
+    out = tmp_path / "table"
+    args = [scen, "--variant", "wide_clip", "mf_hppo", "clip=-0.5", "--seeds", "0"]
+    assert main([*args, "--no-heuristics", "--out", str(out)]) == 2
+    config_file = out / "runs" / "wide_clip_s0.config.yaml"
+    assert config_file.read_text() == "clip: -0.5\n"
+    err = capfd.readouterr().err
+    assert f"uasnet: {config_file}: clip must be in (0, 1)" in err  # uasnet train's own
+    assert f"--config {config_file}` ended with exit status 2" in err
