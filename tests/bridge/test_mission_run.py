@@ -1,6 +1,11 @@
-"""`uasnet mission run` end to end in real time (x10): the fleet and one companion per UAV as
+"""`uasnet mission run` end to end in real time (x4): the fleet and one companion per UAV as
 separate processes over loopback UDP, metrics with the keys of `uasnet eval`, tlogs, decision
-logs."""
+logs.
+
+x4, not faster: a companion's link watchdog runs on its x4 clock, so the vehicle's 3 s of
+heartbeat timeout are 0.75 s of wall time. At x10 (0.3 s), with two trainings beside the
+suite, the fleet fell behind to x3.4-x4.8 and a companion lost its link during take-off. The
+tests take as long at x4: process start-up, not flight, is most of their time."""
 
 from __future__ import annotations
 
@@ -13,6 +18,7 @@ from sitl.records import read_records
 from tests.harness.mission import pids_matching, run_mission, start_mission, statustexts
 
 pytestmark = [pytest.mark.realtime, pytest.mark.timeout(180)]
+SPEEDUP = "4"
 SHORT = """
 name: short_mission
 problem: packet_loss
@@ -33,7 +39,7 @@ def short_scenario(tmp_path: Path, duration_s: float = 12) -> Path:
 
 def test_mission_run_writes_metrics_logs_and_tlogs(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    run = run_mission(short_scenario(tmp_path), out, "--speedup", "10", lockstep=False,
+    run = run_mission(short_scenario(tmp_path), out, "--speedup", SPEEDUP, lockstep=False,
                       timeout=170)  # fmt: skip
     assert run.returncode == 0, run.stdout + run.stderr
     m = json.loads((out / "metrics.json").read_text())
@@ -71,7 +77,7 @@ def test_a_companion_that_dies_leaves_its_vehicle_to_the_failsafe(tmp_path: Path
     import signal
 
     out = tmp_path / "out"
-    proc, radio = start_mission(short_scenario(tmp_path, 15), out, 1, 4, "--speedup", "10",
+    proc, radio = start_mission(short_scenario(tmp_path, 15), out, 1, 4, "--speedup", SPEEDUP,
                                 lockstep=False)  # fmt: skip
     victims = pids_matching("companion", f"udpout://127.0.0.1:{radio + 1}")
     assert len(victims) == 1
@@ -90,10 +96,10 @@ def test_a_companion_that_dies_leaves_its_vehicle_to_the_failsafe(tmp_path: Path
 
 def test_sigterm_stops_the_mission_and_keeps_partial_results(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    # 600 frames: a minute of real time at x10 left when SIGTERM comes after frame 4, and
+    # 600 frames: 2.5 minutes of real time at x4 left when SIGTERM comes after frame 4, and
     # the fleet is told to stop at once (not after the companions), so the episode cannot
     # finish on its own meanwhile
-    proc, _ = start_mission(short_scenario(tmp_path, 600), out, 1, 4, "--speedup", "10",
+    proc, _ = start_mission(short_scenario(tmp_path, 600), out, 1, 4, "--speedup", SPEEDUP,
                             lockstep=False)  # fmt: skip
     proc.terminate()
     stdout, stderr = proc.communicate(timeout=60)
