@@ -22,6 +22,7 @@ from typing import IO
 import numpy as np
 
 from autopilot_bridge.clock import Clock, HookedClock, ScaledClock
+from autopilot_bridge.connection import LinkState
 from autopilot_bridge.errors import BridgeError, LinkLost
 from autopilot_bridge.knowledge import Knowledge
 from autopilot_bridge.offboard import OffboardSession, OffboardState
@@ -290,8 +291,38 @@ class CompanionRunner:
         session.set_velocity(0.0, 0.0, 0.0)
         if not self.opt.lockstep:
             session.start_background()
-        session.start()
+        self.switch_to_offboard(session)
         self.phase(PHASE_AT_ALTITUDE)
+
+    def switch_to_offboard(self, session: OffboardSession) -> None:
+        """Switch the airborne vehicle to OFFBOARD. A link loss meanwhile is waited out as
+        mid-mission (`recover`): the vehicle holds where its takeoff took it, and once its
+        heartbeat is back within link_recovery_s the switch starts again (for as long as the
+        link keeps coming back within takeoff_timeout_s)."""
+        deadline = self.clock.now() + self.opt.takeoff_timeout_s
+        conn = self.vehicle.conn
+        while True:
+            try:
+                session.start()
+                return
+            except LinkLost:
+                back = self.vehicle.wait_until(
+                    lambda: conn.link_state() is LinkState.CONNECTED, self.opt.link_recovery_s
+                )
+                if not back:
+                    raise RunnerError(
+                        f"UAV {self.uav}: the link to the vehicle was lost while switching it "
+                        f"to OFFBOARD after take-off and did not come back within "
+                        f"{self.opt.link_recovery_s:g} s; the vehicle is left to its failsafe"
+                    ) from None
+                self.report.link_losses += 1
+                if self.clock.now() > deadline:
+                    raise RunnerError(
+                        f"UAV {self.uav}: the link to the vehicle kept dropping while switching "
+                        f"it to OFFBOARD after take-off ({self.report.link_losses} losses in "
+                        f"more than {self.opt.takeoff_timeout_s:g} s); the vehicle is left to "
+                        "its failsafe"
+                    ) from None
 
     def wait_scan(self, frame: int) -> ScanReport:
         # frame 0 starts once every vehicle of the fleet is airborne: wait as for a takeoff

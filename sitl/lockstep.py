@@ -237,8 +237,15 @@ class LockstepHub:
             and all(m.waiting for m in self.members.values())
         )
 
-    def serve(self, should_stop: Callable[[], bool], duration_s: float | None = None) -> None:
-        """Run until should_stop(), "quit", or simulated time duration_s."""
+    def serve(
+        self,
+        should_stop: Callable[[], bool],
+        duration_s: float | None = None,
+        on_tick: Callable[[Fleet], None] | None = None,
+    ) -> None:
+        """Run until should_stop(), "quit", or simulated time duration_s. `on_tick(fleet)`
+        runs after every physics step, as in `Fleet.run_realtime` (e.g. fault injection at
+        a given simulated instant)."""
         fleet = self.fleet
         sel = selectors.DefaultSelector()
         sel.register(self.sock, selectors.EVENT_READ)
@@ -261,6 +268,8 @@ class LockstepHub:
                     if not fleet.held:
                         fleet.tick(poll=False)
                         self.stats.steps += 1
+                        if on_tick is not None:
+                            on_tick(fleet)
                         stalled_since = None
                         if fleet.stats.ticks % 100 == 0:
                             for tl in fleet.tlogs:

@@ -15,13 +15,15 @@ radio client right after each scan request and beacon.
 from __future__ import annotations
 
 import json
+import math
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from autopilot_bridge.clock import ScaledClock as BridgeClock
-from autopilot_bridge.runner import CompanionRunner, DecisionLog, RunnerError
+from autopilot_bridge.runner import CompanionRunner, DecisionLog, RunnerError, RunnerOptions
 from autopilot_bridge.vehicle import Vehicle
 from mavproto.px4_modes import Px4Mode
 from policies.runtime.loader import load_policy
@@ -97,6 +99,83 @@ def test_a_radio_for_another_scenario_is_refused(tmp_path: Path) -> None:
     for exc in run.errors.values():
         assert isinstance(exc, RunnerError)
         assert "sensors: radio 12, scenario 30" in str(exc)
+
+
+def fault_at_first_setpoint(
+    blackout_s: float, seen: dict[str, float | Px4Mode]
+) -> Callable[[Fleet], None]:
+    """An on_tick that blacks out both directions of UAV 0's autopilot link for blackout_s
+    from the step in which its first setpoint arrived: the companion has just begun the
+    OFFBOARD switch after take-off (it streams for warmup_s before DO_SET_MODE)."""
+
+    def on_tick(f: Fleet) -> None:
+        ap = f.autopilots[0]
+        if "fault_s" not in seen and math.isfinite(ap.setpoint_time_s):
+            f.set_link_fault(0, blackout_s=blackout_s)
+            seen["fault_s"], seen["mode"] = f.time_s, ap.mode
+
+    return on_tick
+
+
+def one_uav_demo() -> Scenario:
+    data = short_demo().model_dump(mode="json")
+    data["fleet"]["count"] = 1
+    return scenario_from_dict(data)
+
+
+def test_link_loss_during_the_offboard_switch_is_waited_out(tmp_path: Path) -> None:
+    """Lockstep: the link drops for 5 s as the companion starts the OFFBOARD switch after
+    take-off. It waits for the heartbeat (link_recovery_s), switches again, and flies every
+    frame; the loss is counted as one recovered from."""
+    sc = one_uav_demo()
+    seen: dict[str, float | Px4Mode] = {}
+    run = fly_lockstep(sc, "lqca", tmp_path, FleetConfig(seed=3),
+                       on_tick=fault_at_first_setpoint(5.0, seen))  # fmt: skip
+    assert not run.errors, run.errors
+    # the takeoff's last metres: the companion switches once within 1.5 m of the altitude
+    assert seen["mode"] in (Px4Mode.AUTO_TAKEOFF, Px4Mode.AUTO_LOITER)
+    rep = run.reports[0]
+    assert rep.ended == "completed" and rep.link_losses == 1
+    assert rep.frames == sc.frames and rep.missed == 0
+    assert [r.frame for r in run.records] == list(range(sc.frames))
+
+
+def test_a_link_that_stays_lost_during_the_offboard_switch_is_reported(tmp_path: Path) -> None:
+    sc = one_uav_demo()
+    seen: dict[str, float | Px4Mode] = {}
+    run = fly_lockstep(sc, "lqca", tmp_path, FleetConfig(seed=3), join_s=60.0,
+                       options=RunnerOptions(link_recovery_s=2.0),
+                       on_tick=fault_at_first_setpoint(30.0, seen))  # fmt: skip
+    assert not run.reports and isinstance(run.errors[0], RunnerError)
+    assert str(run.errors[0]) == (
+        "UAV 0: the link to the vehicle was lost while switching it to OFFBOARD after "
+        "take-off and did not come back within 2 s; the vehicle is left to its failsafe"
+    )
+
+
+def test_a_link_that_keeps_dropping_during_the_offboard_switch_is_given_up(
+    tmp_path: Path,
+) -> None:
+    """Every new setpoint stream (each try of the switch) meets another 5 s blackout: the
+    companion gives up once takeoff_timeout_s has gone since the switch began."""
+    sc = one_uav_demo()
+    faults: list[float] = []
+
+    def on_tick(f: Fleet) -> None:
+        start_s = f.autopilots[0].setpoint_stream_start_s
+        if math.isfinite(start_s) and (not faults or start_s > faults[-1]):
+            f.set_link_fault(0, blackout_s=5.0)
+            faults.append(f.time_s)
+
+    run = fly_lockstep(sc, "lqca", tmp_path, FleetConfig(seed=3), join_s=60.0,
+                       options=RunnerOptions(takeoff_timeout_s=20.0), on_tick=on_tick)  # fmt: skip
+    assert not run.reports and isinstance(run.errors[0], RunnerError)
+    losses = len(faults)  # each came back; after the last, the time was up
+    assert losses >= 2
+    assert str(run.errors[0]) == (
+        "UAV 0: the link to the vehicle kept dropping while switching it to OFFBOARD after "
+        f"take-off ({losses} losses in more than 20 s); the vehicle is left to its failsafe"
+    )
 
 
 @pytest.mark.realtime

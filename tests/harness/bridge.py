@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -166,12 +167,16 @@ def fly_lockstep(
     radio: FleetRadioConfig | None = None,
     radio_sc: Scenario | None = None,
     join_s: float = 90.0,
+    options: RunnerOptions | None = None,
+    on_tick: Callable[[Fleet], None] | None = None,
 ) -> LockstepMission:
     """A lockstep mission in one process, as `uasnet mission run --lockstep` flies it in
     several: the fleet with its radios driven by a LockstepHub in a thread, one companion
     thread per UAV (CompanionRunner on the bridge's LockstepClock). `config` (default: the
     scenario's, on free ports) may say where; `radio` (default: lockstep, starting once every
-    vehicle is in OFFBOARD) which episode; `radio_sc` gives the radio another scenario."""
+    vehicle is in OFFBOARD) which episode; `radio_sc` gives the radio another scenario;
+    `options` the companions' RunnerOptions (lockstep is set); `on_tick(fleet)` runs in the
+    hub's thread after every physics step (fault injection at a simulated instant)."""
     n = sc.fleet.count
     base = free_udp_block(n)
     config = config or FleetConfig.from_scenario(sc)
@@ -182,7 +187,10 @@ def fly_lockstep(
     control = bind_control("127.0.0.1", 0)
     hub = LockstepHub(fleet, control, expected=n)
     stop = threading.Event()
-    hub_thread = threading.Thread(target=hub.serve, args=(stop.is_set,), daemon=True)
+    hub_thread = threading.Thread(
+        target=hub.serve, args=(stop.is_set,), kwargs={"on_tick": on_tick}, daemon=True
+    )
+    runner_options = replace(options or RunnerOptions(), lockstep=True)
     reports: dict[int, RunReport] = {}
     errors: dict[int, Exception] = {}
     logs = {k: log_dir / f"uav{k}.jsonl" for k in range(n)}
@@ -194,7 +202,7 @@ def fly_lockstep(
             with Vehicle.connect(f"udpin://127.0.0.1:{base + k}", timeout_s=20, clock=clock) as v:
                 runner = CompanionRunner(
                     sc, k, v, client, load_policy(policy, sc), clock, DecisionLog(logs[k]),
-                    RunnerOptions(lockstep=True),
+                    runner_options,
                 )  # fmt: skip
                 reports[k] = runner.run()
         except Exception as exc:  # reported by the caller
