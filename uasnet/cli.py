@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_arguments(sw)
     sw.set_defaults(func=sweep.run)
 
-    tr = sub.add_parser("train", help="train a learner (MADRL-SA, DRL-SA) into a run folder")
+    tr = sub.add_parser("train", help="train a learner (MADRL-SA, MF-HPPO, ...) into a run folder")
     train.add_arguments(tr)
     tr.set_defaults(func=train.run)
 

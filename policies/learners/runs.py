@@ -428,7 +428,10 @@ def train(
         n = episodes if episodes is not None else 200
         if not 1 <= n <= 1_000_000:
             raise UserError(f"--episodes must be in 1..1000000, got {n}")
-        spec = RunSpec(algo.name, cfg, seed if seed is not None else 0, n, "", scenario)
+        seed = seed if seed is not None else 0
+        if not 0 <= seed < 2**63:
+            raise UserError(f"--seed must be in 0..{2**63 - 1}, got {seed}")
+        spec = RunSpec(algo.name, cfg, seed, n, "", scenario)
         spec.device = resolve_device(device)
         command = (
             f"uasnet train {scenario_path} --algo {algo.name} --episodes {n} "

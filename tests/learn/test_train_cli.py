@@ -78,6 +78,16 @@ def test_bad_train_arguments_get_one_clear_line(
     assert message in err and err.count("\n") == 1 and "Traceback" not in err
 
 
+def test_a_negative_seed_is_refused_before_the_run_folder_is_made(
+    tmp_path: Path, short_demo: Path
+) -> None:
+    """train() as experiments call it, past the CLI's own check of --seed."""
+    out = tmp_path / "r"
+    with pytest.raises(UserError, match=r"^--seed must be in 0\.\.9223372036854775807, got -1$"):
+        runs.train(str(short_demo), "madrl_sa", out, episodes=2, seed=-1, progress=False)
+    assert not out.exists()
+
+
 def test_an_algorithm_of_the_other_problem_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

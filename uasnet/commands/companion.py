@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from uasnet.commands import seed_arg
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
@@ -22,7 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", help="heuristic name (default: the scenario's policy for this UAV)")
     p.add_argument(
         "--seed",
-        type=int,
+        type=seed_arg,
         help="run seed (default: run.seed): the policy draws what `uasnet eval --episodes 1 "
         "--seed S` draws for this UAV",
     )

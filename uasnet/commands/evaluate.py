@@ -6,12 +6,14 @@ import argparse
 import sys
 from pathlib import Path
 
+from uasnet.commands import seed_arg
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario YAML file (or a shipped name such as demo)")
     p.add_argument("--policy", help="policy name (default: the scenario's policy.default)")
     p.add_argument("--episodes", type=int, help="number of episodes (default: run.episodes)")
-    p.add_argument("--seed", type=int, help="run seed (default: run.seed)")
+    p.add_argument("--seed", type=seed_arg, help="run seed (default: run.seed)")
     p.add_argument("--out", help="output folder (default: run.output_dir)")
     p.add_argument(
         "--substeps",

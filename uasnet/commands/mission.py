@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from uasnet.commands import seed_arg
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario YAML file (or a shipped name such as demo)")
@@ -26,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", help="one policy for every UAV (default: the scenario's)")
     p.add_argument(
         "--seed",
-        type=int,
+        type=seed_arg,
         help="run seed (default: run.seed); the world draws "
         "what `uasnet eval --episodes 1 --seed S` draws",
     )

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import argparse
 
+from uasnet.commands import seed_arg
+
 
 def add_serve_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario YAML (area.home must be the vehicles' home)")
@@ -36,7 +38,7 @@ def add_serve_arguments(p: argparse.ArgumentParser) -> None:
         help="UAV k is MAVLink system first-sysid + k (default 1; PX4's Gazebo Classic "
         "multi-vehicle script starts at 2)",
     )
-    p.add_argument("--seed", type=int, help="the episode's seed (default: run.seed)")
+    p.add_argument("--seed", type=seed_arg, help="the episode's seed (default: run.seed)")
     p.add_argument("--records", help="write the frame records (JSON lines) here")
 
 

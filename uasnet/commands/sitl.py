@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import argparse
 
+from uasnet.commands import seed_arg
+
 # the defaults of sitl.lockstep / sitl.radio.endpoint / sitl.serve, written here so that
-# building the parser loads no SITL (tests/test_cli_imports.py holds them equal)
+# building the parser loads no SITL (tests/test_cli_arguments.py holds them equal)
 DEFAULT_SILENCE_S = 30.0
 DEFAULT_BASE_PORT = 24600
 RADIO_WAIT_S = 5.0
@@ -101,7 +103,7 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--radio-seed",
-        type=int,
+        type=seed_arg,
         default=None,
         help="the radio episode's seed (default: the scenario's run.seed)",
     )

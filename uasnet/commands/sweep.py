@@ -6,11 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
+from uasnet.commands import seed_arg
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="a packet_loss scenario")
     p.add_argument("--episodes", type=int, default=4)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_arg, default=0)
     p.add_argument("--out", default="results/sweep")
 
 

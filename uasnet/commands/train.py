@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from uasnet.commands import seed_arg
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario YAML file (or a shipped name such as demo)")
@@ -16,7 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--config", help="YAML file of config fields to change (policies.learners)")
     p.add_argument("--episodes", type=int, help="episode budget (default 200)")
-    p.add_argument("--seed", type=int, help="training seed (default 0)")
+    p.add_argument("--seed", type=seed_arg, help="training seed (default 0)")
     p.add_argument("--device", default="auto", help="auto (a GPU when present), cpu or cuda")
     p.add_argument("--out", required=True, help="the run folder")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")

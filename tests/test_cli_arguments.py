@@ -1,0 +1,66 @@
+"""The `uasnet` parser: seed options refuse what numpy cannot seed with (one argparse line,
+exit 2, before any work), and the parser's copies of the SITL's defaults are the SITL's."""
+
+from __future__ import annotations
+
+import pytest
+
+from uasnet.cli import build_parser, main
+from uasnet.commands import SEED_MAX, seed_arg
+from uasnet.commands import sitl as sitl_command
+
+SEED_OPTIONS = [
+    (["eval", "demo"], "--seed"),
+    (["sweep", "demo"], "--seed"),
+    (["train", "demo", "--algo", "madrl_sa", "--out", "r"], "--seed"),
+    (["mission", "run", "demo"], "--seed"),
+    (
+        [
+            "companion",
+            "--scenario",
+            "demo",
+            "--uav",
+            "0",
+            "--connect",
+            "udpin://127.0.0.1:14540",
+            "--radio",
+            "udpout://127.0.0.1:24600",
+        ],
+        "--seed",
+    ),
+    (["radio", "serve", "demo", "--vehicles", "udpin://127.0.0.1:14550"], "--seed"),
+    (["sitl", "serve", "demo"], "--radio-seed"),
+]
+
+
+@pytest.mark.parametrize(("command", "option"), SEED_OPTIONS)
+@pytest.mark.parametrize("value", ["-1", str(SEED_MAX + 1), "seven", "1.5"])
+def test_a_seed_option_refuses_what_is_no_seed(
+    command: list[str], option: str, value: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main([*command, option, value])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument {option}: expected an integer in 0..{SEED_MAX}, got {value!r}" in err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize(("command", "option"), SEED_OPTIONS)
+def test_a_seed_option_takes_the_whole_range(command: list[str], option: str) -> None:
+    for value in (0, SEED_MAX):
+        args = build_parser().parse_args([*command, option, str(value)])
+        assert getattr(args, option.removeprefix("--").replace("-", "_")) == value
+
+
+def test_seed_arg_parses_plain_integers() -> None:
+    assert seed_arg("42") == 42 and seed_arg(" 7 ") == 7
+
+
+def test_the_parser_defaults_are_the_sitl_defaults() -> None:
+    from sitl.lockstep import DEFAULT_RADIO_WAIT_S, DEFAULT_SILENCE_S
+    from sitl.radio.endpoint import DEFAULT_BASE_PORT
+
+    assert sitl_command.DEFAULT_SILENCE_S == DEFAULT_SILENCE_S
+    assert sitl_command.RADIO_WAIT_S == DEFAULT_RADIO_WAIT_S
+    assert sitl_command.DEFAULT_BASE_PORT == DEFAULT_BASE_PORT
