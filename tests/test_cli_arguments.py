@@ -1,13 +1,21 @@
-"""The `uasnet` parser: seed options refuse what numpy cannot seed with (one argparse line,
-exit 2, before any work), and the parser's copies of the SITL's defaults are the SITL's."""
+"""The `uasnet` command line's checks before any work: seed options refuse what numpy cannot
+seed with (one argparse line, exit 2), `mission run` refuses a policy its companions could
+not load before it starts a process, and the parser's copies of the SITL's defaults are the
+SITL's."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import pytest
 
 from uasnet.cli import build_parser, main
 from uasnet.commands import SEED_MAX, seed_arg
 from uasnet.commands import sitl as sitl_command
+
+MF_HPPO_DEMO = (
+    Path(__file__).resolve().parents[1] / "policies" / "trained" / "mf_hppo_aoi_demo.onnx"
+)
 
 SEED_OPTIONS = [
     (["eval", "demo"], "--seed"),
@@ -64,3 +72,29 @@ def test_the_parser_defaults_are_the_sitl_defaults() -> None:
     assert sitl_command.DEFAULT_SILENCE_S == DEFAULT_SILENCE_S
     assert sitl_command.RADIO_WAIT_S == DEFAULT_RADIO_WAIT_S
     assert sitl_command.DEFAULT_BASE_PORT == DEFAULT_BASE_PORT
+
+
+@pytest.mark.parametrize(
+    ("policy", "message"),
+    [
+        ("nosuch", "unknown policy 'nosuch'"),
+        ("junk.onnx", "policy file junk.onnx is not a usable ONNX model"),
+        ("mf_hppo_policy", "does not fit scenario 'demo': the problem is 'aoi' in the file"),
+    ],
+)
+def test_a_policy_the_companions_cannot_fly_is_refused_before_the_mission_starts(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    policy: str,
+    message: str,
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "junk.onnx").write_bytes(b"\x08\x01not a model")
+    if policy == "mf_hppo_policy":
+        policy = str(MF_HPPO_DEMO)
+    out = tmp_path / "out"
+    assert main(["mission", "run", "demo", "--policy", policy, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not out.exists()  # nothing started, nothing written

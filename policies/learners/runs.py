@@ -569,5 +569,7 @@ def load_run_learner(run_dir: str | Path, checkpoint: int | None = None) -> tupl
 
 def export(run_dir: str | Path, out: str | Path, checkpoint: int | None = None) -> Path:
     """`uasnet export`: the policy of a run's checkpoint (default: the newest) as ONNX."""
+    if Path(out).is_dir():
+        raise UserError(f"--out {out}: is a folder; give the path of the ONNX file to write")
     spec, learner = load_run_learner(run_dir, checkpoint)
     return export_learner(learner, spec, out)

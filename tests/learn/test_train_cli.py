@@ -168,5 +168,9 @@ def test_export_of_a_folder_that_is_no_run_is_refused(
 ) -> None:
     assert main(["export", str(tmp_path), "--out", str(tmp_path / "x.onnx")]) == 2
     assert "not a training run folder" in capsys.readouterr().err
+    assert main(["export", str(tmp_path), "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err == (
+        f"uasnet: --out {tmp_path}: is a folder; give the path of the ONNX file to write\n"
+    )
     out = tmp_path / "r"
     assert main(["export", str(out), "--checkpoint", "5", "--out", "x.onnx"]) == 2

@@ -44,6 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     # imported here: building the `uasnet` parser must not load matplotlib, tqdm, ...
     from policies.plots import plot_costs, plot_trajectories
+    from policies.runtime.loader import scenario_policy
     from scenarios.errors import UserError
     from scenarios.files import versions, write_json, write_text
     from scenarios.loader import dump_resolved, load_scenario
@@ -56,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out if args.out is not None else scenario.run.output_dir)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
+    # each companion loads it again; a bad name or file is refused here, before any starts
+    scenario_policy(scenario, args.policy)
     out.mkdir(parents=True, exist_ok=True)
     net = scenario.network
     ports = MissionPorts(
