@@ -27,6 +27,8 @@ Speed = Annotated[float, Field(gt=0, le=200)]
 Seed = Annotated[int, Field(ge=0, lt=2**63)]
 
 MAX_FRAMES = 100_000
+MAX_SPEEDUP = 10_000.0
+"""run.speedup and every --speedup: real time x at most this."""
 MAX_PHYSICS_STEPS_PER_FRAME = 100_000
 MAX_UAV_SENSOR_PAIRS = 200_000
 """I x J: the batched world keeps (64 worlds, I, J) float64 arrays (100 MB each at this)."""
@@ -339,7 +341,7 @@ class Network(_Model):
 
 class Run(_Model):
     seed: Seed = 0
-    speedup: Annotated[float, Field(gt=0, le=10_000)] = 1.0
+    speedup: Annotated[float, Field(gt=0, le=MAX_SPEEDUP)] = 1.0
     output_dir: Annotated[str, Field(min_length=1, max_length=4096)] = "results"
     episodes: Annotated[int, Field(ge=1, le=1_000_000)] = 1
 

@@ -29,7 +29,7 @@ from types import FrameType
 
 from scenarios import load_scenario
 from scenarios.errors import UserError
-from scenarios.schema import Scenario
+from scenarios.schema import MAX_SPEEDUP, Scenario
 from sitl.clock import ScaledClock
 from sitl.control import fault_command
 from sitl.fleet import Fleet, FleetConfig, FleetError
@@ -63,8 +63,8 @@ def run(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------ arguments
 def _speedup(args: argparse.Namespace, scenario: Scenario) -> float:
     speedup = args.speedup if args.speedup is not None else scenario.run.speedup
-    if not speedup > 0:
-        raise UserError(f"--speedup must be > 0, got {speedup}")
+    if not 0 < speedup <= MAX_SPEEDUP:
+        raise UserError(f"--speedup must be in (0, {MAX_SPEEDUP:g}], got {speedup}")
     return float(speedup)
 
 
@@ -80,6 +80,8 @@ def _check_arguments(args: argparse.Namespace, fleet_count: int) -> None:
         _check_companions(args.companions, args.lockstep, fleet_count)
     if not 0.0 <= args.link_loss < 1.0:
         raise UserError(f"--link-loss must be a probability in [0, 1), got {args.link_loss}")
+    if args.duration is not None and not 0 < args.duration <= 1e9:
+        raise UserError(f"--duration must be positive (simulated seconds), got {args.duration}")
     if not args.companion_timeout_s > 0:
         raise UserError(f"--companion-timeout-s must be > 0, got {args.companion_timeout_s}")
 

@@ -98,3 +98,29 @@ def test_a_policy_the_companions_cannot_fly_is_refused_before_the_mission_starts
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1 and "Traceback" not in err
     assert not out.exists()  # nothing started, nothing written
+
+
+@pytest.mark.parametrize(
+    ("command", "message"),
+    [
+        (
+            ["mission", "run", "demo", "--speedup", "inf"],
+            "--speedup must be in (0, 10000], got inf",
+        ),
+        (["mission", "run", "demo", "--speedup", "0"], "--speedup must be in (0, 10000], got 0.0"),
+        (["sitl", "serve", "demo", "--speedup", "nan"], "--speedup must be in (0, 10000], got nan"),
+        (["sitl", "serve", "demo", "--duration", "-5"], "--duration must be positive"),
+    ],
+)
+def test_speed_ups_and_durations_out_of_range_are_refused(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    command: list[str],
+    message: str,
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(command) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []

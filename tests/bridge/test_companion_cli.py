@@ -32,6 +32,10 @@ CASES = [
       "--uav", "0", "--lockstep", "serial:///dev/x"], 1, "expected HOST:PORT"),
     (["--connect", "udpin://127.0.0.1:{free}", "--radio", "udpout://127.0.0.1:9",
       "--uav", "0", "--signing-key", "abc"], 1, "signing key must be"),
+    (["--connect", "udpin://127.0.0.1:{free}", "--radio", "udpout://127.0.0.1:9",
+      "--uav", "0", "--speedup", "inf"], 2, "--speedup must be in (0, 10000], got inf"),
+    (["--connect", "udpin://127.0.0.1:{free}", "--radio", "udpout://127.0.0.1:9",
+      "--uav", "0", "--timeout", "-1"], 2, "--timeout must be positive (seconds), got -1.0"),
 ]  # fmt: skip
 
 
