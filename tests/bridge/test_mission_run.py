@@ -4,8 +4,9 @@ logs.
 
 x4, not faster: a companion's link watchdog runs on its x4 clock, so the vehicle's 3 s of
 heartbeat timeout are 0.75 s of wall time. At x10 (0.3 s), with two trainings beside the
-suite, the fleet fell behind to x3.4-x4.8 and a companion lost its link during take-off. The
-tests take as long at x4: process start-up, not flight, is most of their time."""
+suite, the fleet fell behind to x3.4-x4.8 and a companion lost its link during take-off
+(which ended it then; the runner now waits such a loss out, as mid-mission). The tests take
+as long at x4: process start-up, not flight, is most of their time."""
 
 from __future__ import annotations
 
