@@ -61,6 +61,12 @@ BAD: list[tuple[dict[str, Any], str]] = [
     ({"figure": {"kind": "line", "x": "sensors.count", "y": "joy"}}, "figure.y: Input should be"),
     ({"checks": [{"text": "t", "metric": "packet_loss", "of": {"fleet.count": 3},
                   "against": {}, "thesis_change_pct": 1}]}, "checks[0].of: 'fleet.count'"),
+    ({"checks": [{"text": "t", "metric": "packet_loss", "of": {"policy": "madrl_sa"},
+                  "against": {"policy": "lqca"}, "expect": "lower"}]},
+     "checks[0].against.policy: 'lqca' is not in the grid (expected one of 'madrl_sa', 'chsa')"),
+    ({"checks": [{"text": "t", "metric": "packet_loss", "of": {"sensors.count": 30},
+                  "against": {"sensors.count": 10}, "expect": "lower"}]},
+     "checks[0].of.sensors.count: 30 is not in the grid (expected one of 10, 20)"),
 ]  # fmt: skip
 
 
@@ -68,7 +74,9 @@ BAD: list[tuple[dict[str, Any], str]] = [
 def test_a_bad_experiment_file_is_one_clear_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], changes: dict[str, Any], message: str
 ) -> None:
-    path = write_experiment(tmp_path, tiny_experiment(**changes))
+    # the tiny grid's check names its policies and sweep values: only the cases about checks
+    # keep one, so that each case meets its own error first
+    path = write_experiment(tmp_path, tiny_experiment(**{"checks": [], **changes}))
     assert check(path) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"uasnet: {path}"), err
@@ -131,6 +139,7 @@ def test_trial_keys_name_what_a_result_depends_on(tmp_path: Path) -> None:
         {**renamed["policies"][0], "name": "mine"},
         {"name": "greedy", "heuristic": "chsa"},
     ]
+    renamed["checks"] = []  # they name the old policy names
     other = plan(write_experiment(tmp_path / "b", renamed))
     assert {t.key for t in other.trials} == set(keys.values())
     # a preset's default written out is the same config

@@ -179,11 +179,19 @@ class Experiment(_Model):
                 raise ValueError(f"figure.series {s!r}: expected one of {', '.join(fields)}")
         for k, check in enumerate(self.checks):
             for side in ("of", "against"):
-                for key in getattr(check, side):
+                for key, value in getattr(check, side).items():
                     if key not in fields:
                         raise ValueError(
                             f"checks[{k}].{side}: {key!r} is not a grid field "
                             f"(expected one of {', '.join(sorted(fields))})"
+                        )
+                    # a value outside the grid would match no cell: the check would read
+                    # n/a once every trial has run
+                    grid = names if key == POLICY_FIELD else self.sweep[key]
+                    if not any(value == g for g in grid):
+                        raise ValueError(
+                            f"checks[{k}].{side}.{key}: {value!r} is not in the grid "
+                            f"(expected one of {', '.join(repr(g) for g in grid)})"
                         )
         return self
 
