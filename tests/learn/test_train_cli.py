@@ -52,6 +52,15 @@ def test_a_run_folder_holds_config_metrics_curve_checkpoints_and_policy(
     assert (tmp_path / "p2.onnx").is_file()
 
 
+def test_a_budget_is_rounded_up_to_whole_rounds(tmp_path: Path, short_demo: Path) -> None:
+    out = tmp_path / "run"
+    runs.train(str(short_demo), "madrl_sa", out, str(write_config(tmp_path)), episodes=3,
+               device="cpu", progress=False)  # fmt: skip
+    # two worlds side by side (num_envs 2): 3 asked, 4 trained, the 3 kept as asked
+    assert json.loads((out / "config.json").read_text())["episodes"] == 3
+    assert [int(r["episode"]) for r in runs.read_metrics(out)] == [0, 1, 2, 3]
+
+
 def test_read_metrics_is_empty_before_a_first_episode_and_names_an_unreadable_file(
     tmp_path: Path,
 ) -> None:

@@ -17,7 +17,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "AoI: mf_hppo, mf_hppo_thesis, mf_hppo_no_lstm, ppo, madqn",
     )
     p.add_argument("--config", help="YAML file of config fields to change (policies.learners)")
-    p.add_argument("--episodes", type=int, help="episode budget (default 200)")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        help="episode budget (default 200), rounded up to whole rounds of the config's "
+        "num_envs episodes",
+    )
     p.add_argument("--seed", type=seed_arg, help="training seed (default 0)")
     p.add_argument("--device", default="auto", help="auto (a GPU when present), cpu or cuda")
     p.add_argument("--out", required=True, help="the run folder")
