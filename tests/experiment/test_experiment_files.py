@@ -112,7 +112,10 @@ def test_run_arguments_are_checked(tmp_path: Path, capsys: pytest.CaptureFixture
         (["--address", "cluster"], "--address cluster: expected auto, HOST:PORT or ray://"),
         (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster answers there"),
         (["--address", "ray://127.0.0.1:1"], "no Ray cluster answers there"),
-        (["--cpus-per-trial", "0"], "--cpus-per-trial must be > 0"),
+        (["--cpus-per-trial", "0"], "--cpus-per-trial must be in (0, 1024], got 0.0"),
+        (["--cpus-per-trial", "nan"], "--cpus-per-trial must be in (0, 1024], got nan"),
+        (["--gpus-per-trial", "-1"], "--gpus-per-trial must be in [0, 64], got -1.0"),
+        (["--gpus-per-trial", "inf"], "--gpus-per-trial must be in [0, 64], got inf"),
     ]:
         assert main(["experiment", "run", str(path), "--out", str(tmp_path / "o"), *args]) == 2
         assert message in capsys.readouterr().err

@@ -76,8 +76,10 @@ def run_run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and value < 1:
             raise UserError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
-    if args.cpus_per_trial <= 0 or args.gpus_per_trial < 0:
-        raise UserError("--cpus-per-trial must be > 0 and --gpus-per-trial >= 0")
+    if not 0 < args.cpus_per_trial <= 1024:  # nan fails too
+        raise UserError(f"--cpus-per-trial must be in (0, 1024], got {args.cpus_per_trial}")
+    if not 0 <= args.gpus_per_trial <= 64:
+        raise UserError(f"--gpus-per-trial must be in [0, 64], got {args.gpus_per_trial}")
     if args.address is not None and args.cpus is not None:
         raise UserError("--cpus sizes a local Ray instance; a cluster (--address) has its own")
     out = Path(args.out)
