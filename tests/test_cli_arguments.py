@@ -110,6 +110,10 @@ def test_a_policy_the_companions_cannot_fly_is_refused_before_the_mission_starts
         (["mission", "run", "demo", "--speedup", "0"], "--speedup must be in (0, 10000], got 0.0"),
         (["sitl", "serve", "demo", "--speedup", "nan"], "--speedup must be in (0, 10000], got nan"),
         (["sitl", "serve", "demo", "--duration", "-5"], "--duration must be positive"),
+        (
+            ["radio", "serve", "demo", "--vehicles", "udpin://127.0.0.1:14550", "--speedup", "inf"],
+            "--speedup must be in (0, 10000], got inf",
+        ),
     ],
 )
 def test_speed_ups_and_durations_out_of_range_are_refused(
