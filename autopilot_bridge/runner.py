@@ -41,6 +41,8 @@ from sitl.model.vehicle import VehicleLimits
 LOCAL_POSITION_NED = 32  # MAVLink message id
 PHASE_CLIMBING = "taking off"
 PHASE_AT_ALTITUDE = "at altitude, in OFFBOARD"
+CLIMB_PROGRESS_M = 0.5
+"""A take-off that gains this much height within takeoff_timeout_s is still under way."""
 
 
 class RunnerError(BridgeError):
@@ -54,6 +56,8 @@ class RunnerOptions:
     control_hz: float = 10.0
     """How often the motion command is recomputed between frames (waypoint following)."""
     takeoff_timeout_s: float = 120.0
+    """Longest wait for the take-off to climb CLIMB_PROGRESS_M more (clock seconds), and for
+    frame 0 (which starts once every vehicle is airborne)."""
     frame_timeout_s: float = 10.0
     """Longest wait for the next frame's scan before giving up (clock seconds)."""
     land_at_end: bool = True
@@ -283,16 +287,34 @@ class CompanionRunner:
         self.phase(PHASE_CLIMBING)
         v.arm()
         v.takeoff(self.sc.fleet.altitude_m)
-        alt = self.sc.fleet.altitude_m
-        if not v.wait_until(lambda: (v.state.relative_alt_m or 0.0) > alt - 1.5,
-                            self.opt.takeoff_timeout_s):  # fmt: skip
-            raise RunnerError(f"UAV {self.uav} did not reach {alt:g} m after takeoff")
+        self.wait_for_altitude(self.sc.fleet.altitude_m)
         session = self.session = v.offboard(rate_hz=self.opt.rate_hz)
         session.set_velocity(0.0, 0.0, 0.0)
         if not self.opt.lockstep:
             session.start_background()
         self.switch_to_offboard(session)
         self.phase(PHASE_AT_ALTITUDE)
+
+    def wait_for_altitude(self, altitude_m: float) -> None:
+        """Wait until the vehicle is within 1.5 m of altitude_m. takeoff_timeout_s bounds a
+        wait without progress (CLIMB_PROGRESS_M of height), not the whole climb: a SITL that
+        runs behind its speed-up climbs more slowly on this clock, but it climbs."""
+        st = self.vehicle.state
+
+        def height_m() -> float:
+            return st.relative_alt_m or 0.0
+
+        def up_from(floor_m: float) -> Callable[[], bool]:
+            return lambda: height_m() > target_m or height_m() >= floor_m + CLIMB_PROGRESS_M
+
+        target_m = altitude_m - 1.5
+        while height_m() <= target_m:
+            if not self.vehicle.wait_until(up_from(height_m()), self.opt.takeoff_timeout_s):
+                raise RunnerError(
+                    f"UAV {self.uav} did not reach {altitude_m:g} m after takeoff: it climbed "
+                    f"less than {CLIMB_PROGRESS_M:g} m in {self.opt.takeoff_timeout_s:g} s, at "
+                    f"{height_m():.1f} m"
+                )
 
     def switch_to_offboard(self, session: OffboardSession) -> None:
         """Switch the airborne vehicle to OFFBOARD. A link loss meanwhile is waited out as

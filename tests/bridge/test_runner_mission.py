@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -31,6 +32,7 @@ from scenarios import Scenario, load_scenario, scenario_from_dict
 from sitl.clock import ScaledClock
 from sitl.fleet import Fleet, FleetConfig
 from sitl.fleet_radio import FleetRadioConfig
+from sitl.mavlink.params import REAL32
 from sitl.model.world import OUTCOME_NAMES, SUCCESS
 from tests.harness.bridge import fly_lockstep
 from tests.harness.paths import SCENARIO_DIR
@@ -121,6 +123,36 @@ def one_uav_demo() -> Scenario:
     data = short_demo().model_dump(mode="json")
     data["fleet"]["count"] = 1
     return scenario_from_dict(data)
+
+
+def test_a_climb_longer_than_the_takeoff_timeout_goes_on_while_it_climbs(tmp_path: Path) -> None:
+    """takeoff_timeout_s bounds a wait without climbing, not the climb: 8.5 m at PX4's
+    MPC_TKO_SPEED of 1.5 m/s take 5.7 s, against a timeout of 3 s (as a SITL that runs behind
+    its speed-up climbs slower on the companion's clock)."""
+    sc = one_uav_demo()
+    run = fly_lockstep(sc, "lqca", tmp_path, FleetConfig(seed=3),
+                       options=RunnerOptions(takeoff_timeout_s=3.0))  # fmt: skip
+    assert not run.errors, run.errors
+    assert run.reports[0].ended == "completed" and run.reports[0].frames == sc.frames
+
+
+def test_a_climb_that_stalls_is_reported(tmp_path: Path) -> None:
+    """At 0.1 m/s the take-off gains 0.5 m in 5 s: more than the 3 s allowed."""
+    sc = one_uav_demo()
+
+    def slow_climb(f: Fleet) -> None:
+        if f.autopilots[0].p("MPC_TKO_SPEED") != 0.1:
+            f.autopilots[0].params.set("MPC_TKO_SPEED", 0.1, REAL32)
+
+    options = RunnerOptions(takeoff_timeout_s=3.0)
+    run = fly_lockstep(sc, "lqca", tmp_path, FleetConfig(seed=3), join_s=60.0, options=options,
+                       on_tick=slow_climb)  # fmt: skip
+    assert not run.reports and isinstance(run.errors[0], RunnerError)
+    assert re.fullmatch(
+        r"UAV 0 did not reach 10 m after takeoff: it climbed less than 0\.5 m in 3 s, at "
+        r"[0-9.]+ m",
+        str(run.errors[0]),
+    ), run.errors[0]
 
 
 def test_link_loss_during_the_offboard_switch_is_waited_out(tmp_path: Path) -> None:
