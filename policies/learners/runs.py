@@ -503,9 +503,10 @@ def _run(spec: RunSpec, run_dir: Path, resume: bool, progress: bool) -> Path:
     rounds_per_checkpoint = max(1, math.ceil(cfg.checkpoint_every / cfg.num_envs))
     agents = spec.scenario.fleet.count
     started = time.monotonic()
+    trained = math.ceil(spec.episodes / cfg.num_envs) * cfg.num_envs  # whole rounds
     bar = tqdm(
-        total=spec.episodes,
-        initial=min(learner.episodes_done, spec.episodes),
+        total=trained,
+        initial=min(learner.episodes_done, trained),
         desc=f"train {spec.algo} on {spec.scenario.name}",
         unit="ep",
         disable=not progress,
@@ -536,7 +537,7 @@ def _run(spec: RunSpec, run_dir: Path, resume: bool, progress: bool) -> Path:
                 cost=f"{sum(r['cost'] for r in new) / len(new):.1f}", **explore,
                 steps_s=f"{rate:.0f}",
             )  # fmt: skip
-            bar.update(min(len(new), spec.episodes - bar.n))
+            bar.update(min(len(new), trained - bar.n))
     plot_learning_curves(
         {spec.algo: [float(r["cost"]) for r in rows]},
         run_dir / "learning_curve.png",
