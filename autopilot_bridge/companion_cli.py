@@ -14,7 +14,7 @@ from autopilot_bridge.runner import CompanionRunner, DecisionLog, RunnerOptions,
 from autopilot_bridge.vehicle import Vehicle
 from policies.runtime.loader import load_policy
 from scenarios.errors import UserError
-from scenarios.schema import MAX_SPEEDUP, Scenario
+from scenarios.schema import Scenario, speedup_option
 
 PHASE_PREFIX = "uasnet companion: UAV "
 """Each phase of the flight is one stdout line `PHASE_PREFIX K: PHASE` (runner.PHASE_*)."""
@@ -27,9 +27,7 @@ def run_companion(scenario: Scenario, args: argparse.Namespace) -> int:
         )
     name = args.policy or scenario.policy.per_uav.get(args.uav, scenario.policy.default)
     policy = load_policy(name, scenario)
-    speedup = args.speedup if args.speedup is not None else scenario.run.speedup
-    if not 0 < speedup <= MAX_SPEEDUP:
-        raise UserError(f"--speedup must be in (0, {MAX_SPEEDUP:g}], got {speedup}")
+    speedup = speedup_option(args.speedup if args.speedup is not None else scenario.run.speedup)
     if not 0 < args.timeout <= 1e6:
         raise UserError(f"--timeout must be positive (seconds), got {args.timeout}")
 

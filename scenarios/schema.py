@@ -16,6 +16,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from scenarios.errors import UserError
+
 BIG = 1e9
 """Upper bound of the physical constants that have no natural one (finite, representable)."""
 PositiveFloat = Annotated[float, Field(gt=0, le=BIG)]
@@ -29,6 +31,15 @@ Seed = Annotated[int, Field(ge=0, lt=2**63)]
 MAX_FRAMES = 100_000
 MAX_SPEEDUP = 10_000.0
 """run.speedup and every --speedup: real time x at most this."""
+
+
+def speedup_option(speedup: float) -> float:
+    """A --speedup value checked against run.speedup's range (nan and inf fail too)."""
+    if not 0 < speedup <= MAX_SPEEDUP:
+        raise UserError(f"--speedup must be in (0, {MAX_SPEEDUP:g}], got {speedup}")
+    return float(speedup)
+
+
 MAX_PHYSICS_STEPS_PER_FRAME = 100_000
 MAX_UAV_SENSOR_PAIRS = 200_000
 """I x J: the batched world keeps (64 worlds, I, J) float64 arrays (100 MB each at this)."""

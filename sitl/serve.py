@@ -29,7 +29,7 @@ from types import FrameType
 
 from scenarios import load_scenario
 from scenarios.errors import UserError
-from scenarios.schema import MAX_SPEEDUP, Scenario
+from scenarios.schema import Scenario, speedup_option
 from sitl.clock import ScaledClock
 from sitl.control import fault_command
 from sitl.fleet import Fleet, FleetConfig, FleetError
@@ -62,10 +62,7 @@ def run(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ arguments
 def _speedup(args: argparse.Namespace, scenario: Scenario) -> float:
-    speedup = args.speedup if args.speedup is not None else scenario.run.speedup
-    if not 0 < speedup <= MAX_SPEEDUP:
-        raise UserError(f"--speedup must be in (0, {MAX_SPEEDUP:g}], got {speedup}")
-    return float(speedup)
+    return speedup_option(args.speedup if args.speedup is not None else scenario.run.speedup)
 
 
 def _check_arguments(args: argparse.Namespace, fleet_count: int) -> None:

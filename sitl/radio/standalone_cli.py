@@ -13,13 +13,12 @@ from pathlib import Path
 def run(args: argparse.Namespace) -> int:
     from scenarios import load_scenario
     from scenarios.errors import UserError
-    from scenarios.schema import MAX_SPEEDUP
+    from scenarios.schema import speedup_option
     from sitl.radio.endpoint import RadioError
     from sitl.radio.standalone import StandaloneRadio, pymavlink_url
 
     scenario = load_scenario(args.scenario)
-    if not 0 < args.speedup <= MAX_SPEEDUP:
-        raise UserError(f"--speedup must be in (0, {MAX_SPEEDUP:g}], got {args.speedup}")
+    speedup_option(args.speedup)
     records = Path(args.records) if args.records else None
     try:
         urls = [pymavlink_url(u) for u in args.vehicles]

@@ -48,13 +48,11 @@ def run(args: argparse.Namespace) -> int:
     from scenarios.errors import UserError
     from scenarios.files import versions, write_json, write_text
     from scenarios.loader import dump_resolved, load_scenario
-    from scenarios.schema import MAX_SPEEDUP
+    from scenarios.schema import speedup_option
     from uasnet.mission import MissionPorts, episode_log, fly_mission, mission_metrics
 
     scenario = load_scenario(args.scenario)
-    speedup = args.speedup if args.speedup is not None else scenario.run.speedup
-    if not 0 < speedup <= MAX_SPEEDUP:
-        raise UserError(f"--speedup must be in (0, {MAX_SPEEDUP:g}], got {speedup}")
+    speedup = speedup_option(args.speedup if args.speedup is not None else scenario.run.speedup)
     out = Path(args.out if args.out is not None else scenario.run.output_dir)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
