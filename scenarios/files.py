@@ -12,6 +12,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import IO, Any
 
+from scenarios.errors import UserError
+
 
 @contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
@@ -44,6 +46,23 @@ def write_text(target: str | Path, text: str) -> None:
 
 def write_json(target: str | Path, data: Any) -> None:
     atomic_write(target, lambda fh: json.dump(data, fh, indent=2, allow_nan=False))
+
+
+def output_folder(path: str | Path, option: str = "--out") -> Path:
+    """`path` made (with its parents) and shown to take a file, before the work whose results
+    go there: a folder that cannot be written is refused with a UserError naming `option`,
+    not found after the episodes have run."""
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise UserError(f"{option} {folder}: exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".write-check.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise UserError(f"{option} {folder}: cannot write there ({err.strerror or err})") from None
+    return folder
 
 
 def versions() -> dict[str, str]:

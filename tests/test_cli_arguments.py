@@ -1,14 +1,18 @@
 """The `uasnet` command line's checks before any work: seed options refuse what numpy cannot
 seed with (one argparse line, exit 2), `mission run` refuses a policy its companions could
-not load before it starts a process, and the parser's copies of the SITL's defaults are the
-SITL's."""
+not load before it starts a process, an --out folder that cannot be written is refused before
+the episodes, flights or trials whose results go there, and the parser's copies of the SITL's
+defaults are the SITL's."""
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 import pytest
 
+from scenarios.errors import UserError
+from scenarios.files import output_folder
 from uasnet.cli import build_parser, main
 from uasnet.commands import SEED_MAX, seed_arg
 from uasnet.commands import sitl as sitl_command
@@ -16,6 +20,7 @@ from uasnet.commands import sitl as sitl_command
 MF_HPPO_DEMO = (
     Path(__file__).resolve().parents[1] / "policies" / "trained" / "mf_hppo_aoi_demo.onnx"
 )
+EXPERIMENT_FILE = Path(__file__).resolve().parents[1] / "experiments" / "demo_learning_rates.yaml"
 
 SEED_OPTIONS = [
     (["eval", "demo"], "--seed"),
@@ -128,3 +133,53 @@ def test_speed_ups_and_durations_out_of_range_are_refused(
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1 and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+def _must_not_run(*args: object, **kwargs: object) -> None:
+    raise AssertionError("the work started before its --out folder was checked")
+
+
+@pytest.mark.parametrize(
+    ("command", "work"),
+    [
+        (["eval", "demo", "--episodes", "1"], ("policies.evaluate", "run_episodes")),
+        (["sweep", "demo"], ("policies.sweep", "sweep_speed_modulation")),
+        (["mission", "run", "demo", "--lockstep"], ("uasnet.mission", "fly_mission")),
+        (
+            ["experiment", "run", str(EXPERIMENT_FILE)],
+            ("uasnet.experiment.driver", "run_trials"),
+        ),
+    ],
+)
+def test_an_out_folder_that_cannot_be_written_is_refused_before_the_work(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    command: list[str],
+    work: tuple[str, str],
+) -> None:
+    module, name = work
+    monkeypatch.setattr(importlib.import_module(module), name, _must_not_run)
+    (tmp_path / "a_file").write_text("")
+    out = tmp_path / "a_file" / "results"
+    assert main([*command, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--out {out}: cannot write there (Not a directory)" in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_eval_refuses_a_bad_policy_before_it_makes_the_out_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "results"
+    assert main(["eval", "demo", "--policy", "nosuch", "--out", str(out)]) == 2
+    assert "unknown policy 'nosuch'" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_output_folder_makes_the_folder_and_leaves_no_probe(tmp_path: Path) -> None:
+    folder = output_folder(tmp_path / "a" / "b")
+    assert folder.is_dir() and list(folder.iterdir()) == []
+    (tmp_path / "f").write_text("")
+    with pytest.raises(UserError, match=r"--store .*f: exists and is not a folder"):
+        output_folder(tmp_path / "f", "--store")

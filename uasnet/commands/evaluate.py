@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from uasnet.commands import seed_arg
 
@@ -27,8 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from policies.evaluate import run_episodes, summarise
     from policies.plots import plot_costs, plot_trajectories
+    from policies.runtime.loader import scenario_policy
     from scenarios.errors import UserError
-    from scenarios.files import versions, write_json, write_text
+    from scenarios.files import output_folder, versions, write_json, write_text
     from scenarios.loader import dump_resolved, load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -36,13 +36,11 @@ def run(args: argparse.Namespace) -> int:
     seed = args.seed if args.seed is not None else scenario.run.seed
     if episodes < 1:
         raise UserError(f"--episodes must be at least 1, got {episodes}")
-    out = Path(args.out if args.out is not None else scenario.run.output_dir)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: exists and is not a folder")
-
     substeps = getattr(args, "substeps", None)
     if substeps is not None and not 1 <= substeps <= 10_000:
         raise UserError(f"--substeps must be in 1..10000, got {substeps}")
+    scenario_policy(scenario, args.policy)  # a bad name or file is refused before --out is made
+    out = output_folder(args.out if args.out is not None else scenario.run.output_dir)
     log = run_episodes(
         scenario, args.policy, episodes, seed, progress=not args.quiet, substeps=substeps
     )
@@ -57,7 +55,6 @@ def run(args: argparse.Namespace) -> int:
         "resolved_scenario": scenario.model_dump(mode="json"),
         "versions": versions(),
     }
-    out.mkdir(parents=True, exist_ok=True)
     write_json(out / "metrics.json", metrics)
     write_text(out / "scenario.yaml", dump_resolved(scenario))
     plot_trajectories(log, scenario, out / "trajectories.png")

@@ -107,7 +107,10 @@ def run_run(args: argparse.Namespace) -> int:
                 "the local Ray instance (leave it out to train on the CPUs)"
             )
 
-    store = Path(args.store) if args.store else out / "trials"
+    from scenarios.files import output_folder
+
+    output_folder(out)
+    store = output_folder(args.store, "--store") if args.store else out / "trials"
     settings = RaySettings(
         address=args.address, cpus=args.cpus, max_concurrent=args.max_concurrent,
         cpus_per_trial=args.cpus_per_trial, gpus_per_trial=args.gpus_per_trial,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from uasnet.commands import seed_arg
 
@@ -46,19 +45,16 @@ def run(args: argparse.Namespace) -> int:
     from policies.plots import plot_costs, plot_trajectories
     from policies.runtime.loader import scenario_policy
     from scenarios.errors import UserError
-    from scenarios.files import versions, write_json, write_text
+    from scenarios.files import output_folder, versions, write_json, write_text
     from scenarios.loader import dump_resolved, load_scenario
     from scenarios.schema import speedup_option
     from uasnet.mission import MissionPorts, episode_log, fly_mission, mission_metrics
 
     scenario = load_scenario(args.scenario)
     speedup = speedup_option(args.speedup if args.speedup is not None else scenario.run.speedup)
-    out = Path(args.out if args.out is not None else scenario.run.output_dir)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: exists and is not a folder")
     # each companion loads it again; a bad name or file is refused here, before any starts
     scenario_policy(scenario, args.policy)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(args.out if args.out is not None else scenario.run.output_dir)
     net = scenario.network
     ports = MissionPorts(
         api_base=args.api_base_port or net.api_base_port,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from uasnet.commands import seed_arg
 
@@ -19,7 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from policies.sweep import plot_sweep, sweep_speed_modulation
     from scenarios.errors import UserError
-    from scenarios.files import write_json
+    from scenarios.files import output_folder, write_json
     from scenarios.loader import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -27,7 +26,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{args.scenario}: the sweep needs a packet_loss scenario")
     if args.episodes < 1:
         raise UserError(f"--episodes must be at least 1, got {args.episodes}")
-    out = Path(args.out)
+    out = output_folder(args.out)
     result = sweep_speed_modulation(scenario, args.episodes, args.seed)
     write_json(out / "sweep.json", result)
     plot_sweep(result, out / "sweep.png")
