@@ -12,6 +12,7 @@ from typing import Any
 from policies.envs import make_vector_env
 from policies.envs.vector import UasnetVectorEnv
 from policies.learners import runs
+from policies.learners.allocator import keep_freed_memory
 from policies.learners.dqn import DqnConfig, DqnLearner
 from scenarios import load_scenario
 from scenarios.errors import UserError
@@ -34,7 +35,9 @@ def learner_parser(doc: str | None, scenario: str, algo: str) -> argparse.Argume
 
 def learner_setup(args: argparse.Namespace) -> tuple[Scenario, runs.Algorithm, Any]:
     """The scenario, the algorithm and its config: the preset with --config's changes. Bad
-    names, fields and values exit with the loader's message."""
+    names, fields and values exit with the loader's message. The process keeps the memory it
+    frees, as `uasnet train` does (policies.learners.allocator)."""
+    keep_freed_memory()
     try:
         sc = load_scenario(args.scenario)
         algo = runs.algorithm(args.algo, sc)

@@ -183,3 +183,42 @@ def test_the_aoi_settings_figure_groups_each_settings_seeds(
     assert figure["main"](["--figures", str(tmp_path), "--out", str(tmp_path / "x.png")]) == 2
     assert "no runs under" in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
+
+
+def test_the_budget_figure_averages_each_algorithms_seeds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import runpy
+
+    figure = runpy.run_path(str(ROOT / "experiments" / "aoi_budget_curves.py"))
+
+    def run(algo: str, seed: int, curve: list[float], greedy_s: float) -> dict:
+        greedy = {f"greedy_{lay}": {"mean_aoi_s": greedy_s + k} for k, lay in
+                  enumerate(figure["LAYOUTS"])}  # fmt: skip
+        return {"algo": algo, "seed": seed, "training_aoi_per_episode_s": curve, **greedy}
+
+    runs = {
+        "ppo_s1": run("ppo", 1, [6.0, 6.0, 6.0], 5.0),
+        "mf": run("mf_hppo", 0, [3.0, 1.0], 7.0),
+        "ppo": run("ppo", 0, [2.0, 2.0], 4.0),
+    }
+    evaluation = {lay: {"max_aoi": {"mean_aoi_s": 4.5}} for lay in figure["LAYOUTS"]}
+    results = {figure["BLOCK"]: {"runs": runs}, "evaluation": evaluation}
+    found = figure["learners"](results)
+    assert [ln.algo for ln in found] == ["ppo", "mf_hppo"]
+    assert found[0].seeds == [0, 1]
+    assert found[0].greedy_aoi_s["mfhppo_square"] == [6.0, 7.0]
+    raw, smooth = figure["mean_curves"](found[0].training_aoi_s)  # the 2 episodes both have
+    assert raw.tolist() == [4.0, 4.0] and smooth.tolist() == [4.0, 4.0]
+    raw, smooth = figure["mean_curves"](found[1].training_aoi_s)
+    assert raw.tolist() == [3.0, 1.0] and smooth.tolist() == [3.0, 2.0]
+    (tmp_path / "aoi_paper_results.json").write_text(json.dumps(results))
+    out = tmp_path / "budget.png"
+    assert figure["main"](["--figures", str(tmp_path), "--out", str(out)]) == 0
+    assert "3 runs drawn" in capsys.readouterr().out
+    assert out.read_bytes()[:8] == PNG_MAGIC
+    del runs["mf"]["algo"]
+    (tmp_path / "aoi_paper_results.json").write_text(json.dumps(results))
+    assert figure["main"](["--figures", str(tmp_path), "--out", str(tmp_path / "x.png")]) == 2
+    assert "cannot read the raw figures" in capsys.readouterr().err
+    assert not (tmp_path / "x.png").exists()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import torch
 from torch import nn
@@ -93,10 +94,71 @@ def _per_agent(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
     """(A, N, J, d) @ (A or 1, d, h) -> (A, N, J, h) as one (A, N * J, d) batched product, or
     one (A * N * J, d) product for a single shared weight (a broadcast over N would copy the
     weights N times, forward and backward)."""
+    return _rows_product(_product_rows(x, w), w).reshape(*x.shape[:3], w.shape[-1])
+
+
+def _product_rows(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """x (A, N, J, d) as the rows of _per_agent's product: (A * N * J, d) for a shared weight,
+    else (A, N * J, d)."""
     a, n, j, d = x.shape
-    if w.shape[0] == 1:
-        return (x.reshape(a * n * j, d) @ w[0]).reshape(a, n, j, w.shape[-1])
-    return (x.reshape(a, n * j, d) @ w).reshape(a, n, j, w.shape[-1])
+    return x.reshape(a * n * j, d) if w.shape[0] == 1 else x.reshape(a, n * j, d)
+
+
+def _rows_product(rows: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    return rows @ w[0] if w.shape[0] == 1 else rows @ w
+
+
+class _SensorLayer(torch.autograd.Function):
+    """One layer of SensorQNets over every sensor row: h = relu(x w + add) with add (A, N, h)
+    the row's term shared by its sensors, and m the mean of h over the sensors; x (A, N, J,
+    d). The same values as autograd over `_per_agent`, the broadcast addition and relu, and
+    the same gradients bit for bit, with the backward pass written out: the gradients that
+    reach h from the next layer and from m are summed, and relu's mask applied, in one buffer
+    of (A, N, J, h) instead of three (a third of a paper-scale MF-HPPO minibatch's time went
+    into such elementwise passes over 41 MB)."""
+
+    @staticmethod
+    def forward(
+        ctx: Any, x: torch.Tensor, w: torch.Tensor, add: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        rows = _product_rows(x, w)
+        h = _rows_product(rows, w).reshape(*x.shape[:3], w.shape[-1])
+        h = h.add_(add[:, :, None]).relu_()
+        ctx.save_for_backward(rows, w, h)
+        ctx.x_shape = x.shape
+        ctx.x_needs_grad = ctx.needs_input_grad[0]
+        return h, h.sum(dim=2) * (1.0 / h.shape[2])
+
+    @staticmethod
+    def backward(ctx: Any, g_h: torch.Tensor, g_m: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        rows, w, h = ctx.saved_tensors
+        g = g_h + (g_m * (1.0 / h.shape[2]))[:, :, None]
+        g.masked_fill_(h <= 0, 0.0)  # relu's backward (threshold_backward), in place
+        g_add = g.sum(dim=2)
+        g_rows = g.reshape(*rows.shape[:-1], g.shape[-1])
+        g_x = None
+        if w.shape[0] == 1:  # mm's backward
+            g_w = rows.t().mm(g_rows)[None]
+            if ctx.x_needs_grad:
+                g_x = g_rows.mm(w[0].t()).reshape(ctx.x_shape)
+        else:  # bmm's
+            g_w = rows.transpose(1, 2).bmm(g_rows)
+            if ctx.x_needs_grad:
+                g_x = g_rows.bmm(w.transpose(1, 2)).reshape(ctx.x_shape)
+        return g_x, g_w, g_add
+
+
+def sensor_layer(
+    x: torch.Tensor, w: torch.Tensor, add: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """relu(x w + add[:, :, None]) over every sensor row and its mean over the sensors: x
+    (A, N, J, d), w (A or 1, d, h), add (A, N, h). Autograd's graph of these operations
+    without a gradient to form (acting, export), the hand-written backward pass otherwise."""
+    if torch.is_grad_enabled() and (w.requires_grad or add.requires_grad or x.requires_grad):
+        h, m = _SensorLayer.apply(x, w, add)
+        return h, m
+    h = _per_agent(x, w).add_(add[:, :, None]).relu_()
+    return h, h.sum(dim=2) * (1.0 / h.shape[2])
 
 
 class SensorQNets(nn.Module):
@@ -174,10 +236,9 @@ class SensorQNets(nn.Module):
         # actor x also holds the LSTM's outputs), so no gradient is formed for them
         blocks = x[..., self.own :].detach().reshape(a, n, self.per, j).transpose(-1, -2)
         own_term = own @ self.w1[:, :own_in] + self.b1[:, None]  # (A, N, h1)
-        h1 = (_per_agent(blocks, self.w1[:, own_in:]) + own_term[:, :, None]).relu_()
-        context = (h1.sum(dim=2) * (1.0 / j)) @ self.u2 + self.b2[:, None]  # (A, N, h2)
-        h2 = (_per_agent(h1, self.w2) + context[:, :, None]).relu_()
-        return h2, h2.sum(dim=2) * (1.0 / j)
+        h1, mean1 = sensor_layer(blocks, self.w1[:, own_in:], own_term)
+        context = mean1 @ self.u2 + self.b2[:, None]  # (A, N, h2)
+        return sensor_layer(h1, self.w2, context)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         a, n, _ = x.shape

@@ -34,6 +34,7 @@ from tqdm import tqdm
 
 from policies.envs.vector import UasnetVectorEnv
 from policies.learners import dqn, mf_hppo
+from policies.learners.allocator import keep_freed_memory
 from policies.learners.curves import plot_learning_curves
 from policies.learners.export import TorchGreedyPolicy, policy_metadata, write_onnx
 from scenarios.errors import UserError
@@ -482,6 +483,7 @@ def train_spec(spec: RunSpec, run_dir: str | Path, command: str, progress: bool 
 
 
 def _run(spec: RunSpec, run_dir: Path, resume: bool, progress: bool) -> Path:
+    keep_freed_memory()
     cfg = spec.config
     torch.manual_seed(spec.seed)
     learner = make_learner(spec)

@@ -10,8 +10,9 @@ import pytest
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from policies.learners import networks
 from policies.learners.dqn import PRESETS, DqnConfig, DqnLearner
-from policies.learners.networks import SensorQNets
+from policies.learners.networks import SensorQNets, _per_agent, sensor_layer
 from scenarios.loader import load_scenario
 from tests.harness.paths import ROOT
 
@@ -195,3 +196,57 @@ def test_the_products_with_the_own_features_and_the_unused_rows_are_skipped(
         assert (
             matmul_flops(lambda: net.forward_at(x, sensor)) == hidden + 2 * a * n * 2 * h2 * scorer
         )
+
+
+def autograd_sensor_layer(
+    x: torch.Tensor, w: torch.Tensor, add: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """What `sensor_layer` replaces: autograd over the product, the addition and relu."""
+    h = torch.relu(_per_agent(x, w) + add[:, :, None])
+    return h, h.sum(dim=2) * (1.0 / h.shape[2])
+
+
+@pytest.mark.parametrize("copies", [5, 1])
+@pytest.mark.parametrize("x_grad", [False, True])
+def test_the_hand_written_layer_is_autograds_bit_for_bit(copies: int, x_grad: bool) -> None:
+    g = torch.Generator().manual_seed(copies + 2 * x_grad)
+    a, n, j, d, h = 5, 7, 30, 9, 16
+    x0 = torch.randn(a, n, j, d, generator=g)
+    w0 = torch.randn(copies, d, h, generator=g)
+    add0 = torch.randn(a, n, h, generator=g)
+    weight_h, weight_m = torch.randn(a, n, j, h, generator=g), torch.randn(a, n, h, generator=g)
+    grads = []
+    for layer in (sensor_layer, autograd_sensor_layer):
+        x, w, add = (t.clone().requires_grad_(t is not x0 or x_grad) for t in (x0, w0, add0))
+        out_h, out_m = layer(x, w, add)
+        ((out_h * weight_h).sum() + (out_m * weight_m).sum()).backward()
+        grads.append([out_h.detach(), out_m.detach(), w.grad, add.grad, x.grad])
+    for name, got, want in zip(("h", "m", "w", "add", "x"), *grads, strict=True):
+        if want is None:
+            assert got is None, name
+        else:
+            assert torch.equal(got, want), name
+    with torch.no_grad():  # acting: the plain operations, the same values
+        h_plain, m_plain = sensor_layer(x0, w0, add0)
+    assert torch.equal(h_plain, grads[0][0]) and torch.equal(m_plain, grads[0][1])
+
+
+def test_the_mf_hppo_actor_gradients_are_autograds_bit_for_bit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The whole per-sensor actor (non-shared, MF-HPPO's shape) with and without the
+    hand-written layer: the same loss gradient for every weight."""
+    net = SensorQNets(3, OWN, PER, J, (8, 8), 1, False, torch.Generator().manual_seed(5))
+    x = torch.randn(3, 11, OWN + PER * J, generator=torch.Generator().manual_seed(6))
+    x.requires_grad_()
+    grads = []
+    for layer in (sensor_layer, autograd_sensor_layer):
+        monkeypatch.setattr(networks, "sensor_layer", layer)
+        net.zero_grad()
+        x.grad = None
+        (net(x) ** 2).sum().backward()
+        grads.append(
+            {"x": x.grad.clone(), **{k: p.grad.clone() for k, p in net.named_parameters()}}
+        )
+    for name in grads[0]:
+        assert torch.equal(grads[0][name], grads[1][name]), name
