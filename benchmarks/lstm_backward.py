@@ -6,7 +6,8 @@ training sequences) at a scenario's sizes, with the LSTM run two ways in the sam
   (policies.learners.lstm_sequence).
 
 Prints seconds per pass (the median of --repeats), their ratio, and how far the two
-passes' outputs and gradients are apart (the outputs must be equal).
+passes' outputs and gradients are apart (the sequence forms the input's product for all
+frames at once, so its outputs are the cell loop's to rounding).
 
     python benchmarks/lstm_backward.py [--scenario mfhppo_paper] [--config FILE.yaml]
         [--repeats 5] [--out out.json]
@@ -93,7 +94,7 @@ def main() -> None:
             "torch_threads": torch.get_num_threads(),
             "seconds_per_pass": {k: round(v, 3) for k, v in median.items()},
             "speed_up": round(median["cell_loop"] / median["sequence"], 2),
-            "outputs_equal": bool(torch.equal(la, lb)),
+            "max_output_difference": float((la - lb).abs().max()),
             "max_gradient_difference": max(
                 float((a - b).abs().max()) for a, b in zip(ga, gb, strict=True)
             ),

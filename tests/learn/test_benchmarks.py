@@ -133,7 +133,7 @@ def test_lstm_backward_passes_agree(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     r = run_benchmark(
         "lstm_backward", [*setup(tmp_path, "mf_hppo"), "--repeats", "1"], tmp_path, monkeypatch
     )
-    assert r["outputs_equal"] is True
+    assert r["max_output_difference"] <= 1e-6
     assert r["max_gradient_difference"] <= 1e-6
     assert r["sequence_frames"] == 5 and r["sequences_per_minibatch"] == 2
 

@@ -49,7 +49,9 @@ def test_gradcheck() -> None:
     assert torch.autograd.gradcheck(lstm_sequence, random_case(2, 2, torch.float64, seed=7))
 
 
-def test_the_forward_pass_is_the_acting_cells_bit_for_bit() -> None:
+def test_the_forward_pass_is_the_acting_cells() -> None:
+    """The same values as the acting (and exported) cell stepped frame by frame, up to the
+    rounding of the input's product formed for all frames at once instead of per frame."""
     lstm = AgentLSTM(4, 8, 16, shared=False, generator=torch.Generator().manual_seed(3))
     g = torch.Generator().manual_seed(4)
     x = torch.randn(4, 40, 2, 8, generator=g)
@@ -58,4 +60,6 @@ def test_the_forward_pass_is_the_acting_cells_bit_for_bit() -> None:
     for t in range(40):
         h, c = lstm(x[:, t], h, c)
         stepped.append(h)
-    assert torch.equal(lstm.unroll(x, h0, c0), torch.stack(stepped, dim=1))
+    torch.testing.assert_close(
+        lstm.unroll(x, h0, c0), torch.stack(stepped, dim=1), rtol=0, atol=1e-6
+    )

@@ -217,8 +217,8 @@ def test_own_rewards_credit_the_first_uav_that_delivers_a_sensors_update(tmp_pat
 @pytest.mark.timeout(300)
 def test_a_short_mf_hppo_run_on_the_aoi_demo_beats_rstd(tmp_path: Path) -> None:
     """96 episodes of aoi_demo with a small network and lr 2e-3 (about 8 s): the greedy
-    policy's mean AoI is below RSTD's on the same evaluation episodes (measured: 0.82 x;
-    0.75 x with training seed 1)."""
+    policy's mean AoI is below RSTD's on the same evaluation episodes (measured: 0.73 x;
+    0.70 x with training seed 1)."""
     from policies.evaluate import run_episodes, summarise
 
     cfg = write_hppo_config(tmp_path, hidden=64, lstm_size=32, sensor_hidden=32,
