@@ -15,8 +15,6 @@ grouped by its `algo`.
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from experiments.raw_figures import figure_main  # noqa: E402
 from policies.learners.curves import moving_average  # noqa: E402
 from policies.plots import save_png  # noqa: E402
 
@@ -120,28 +119,16 @@ def draw(found: list[Learner], max_aoi_s: dict[str, float], out: Path) -> int:
     return sum(len(ln.seeds) for ln in found)
 
 
+def read(results: dict) -> tuple[list[Learner], dict[str, float]]:
+    """The learners and max_aoi's mean AoI on each layout's evaluation episodes."""
+    evaluation = results.get("evaluation", {})
+    max_aoi_s = {lay: float(evaluation[lay]["max_aoi"]["mean_aoi_s"]) for lay in LAYOUTS
+                 if "max_aoi" in evaluation.get(lay, {})}  # fmt: skip
+    return learners(results), max_aoi_s
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--figures", default=str(ROOT / "docs" / "figures"), help="raw figures folder")
-    ap.add_argument(
-        "--out", default=str(ROOT / "docs" / "figures" / "aoi_paper_3000_learning_curves.png")
-    )
-    args = ap.parse_args(argv)
-    path = Path(args.figures) / "aoi_paper_results.json"
-    try:
-        results = json.loads(path.read_text())
-        found = learners(results)
-        evaluation = results.get("evaluation", {})
-        max_aoi_s = {lay: float(evaluation[lay]["max_aoi"]["mean_aoi_s"]) for lay in LAYOUTS
-                     if "max_aoi" in evaluation.get(lay, {})}  # fmt: skip
-    except (OSError, KeyError, ValueError, TypeError) as err:
-        print(f"error: {path}: cannot read the raw figures ({err!r})", file=sys.stderr)
-        return 2
-    if not found:
-        print(f"error: {path}: no runs under {BLOCK}", file=sys.stderr)
-        return 2
-    print(f"{draw(found, max_aoi_s, Path(args.out))} runs drawn to {args.out}")
-    return 0
+    return figure_main(__doc__, "aoi_paper_3000_learning_curves.png", BLOCK, read, draw, argv)
 
 
 if __name__ == "__main__":

@@ -14,8 +14,6 @@ figures/aoi_paper_results.json (`thesis_settings_one_at_a_time_on_mf_hppo`): one
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +27,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from experiments.raw_figures import figure_main  # noqa: E402
 from policies.learners.curves import moving_average  # noqa: E402
 from policies.plots import save_png  # noqa: E402
 
@@ -99,28 +98,16 @@ def draw(found: list[Setting], heuristics_s: dict[str, float], out: Path) -> int
     return sum(len(s.seeds) for s in found)
 
 
+def read(results: dict) -> tuple[list[Setting], dict[str, float]]:
+    """The settings and RSTD's and max_aoi's mean AoI on the evaluation episodes."""
+    evaluation = results.get("evaluation", {}).get(SCENARIO, {})
+    heuristics_s = {h: float(evaluation[h]["mean_aoi_s"]) for h in ("rstd", "max_aoi")
+                    if h in evaluation}  # fmt: skip
+    return settings(results), heuristics_s
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--figures", default=str(ROOT / "docs" / "figures"), help="raw figures folder")
-    ap.add_argument(
-        "--out", default=str(ROOT / "docs" / "figures" / "aoi_paper_thesis_settings.png")
-    )
-    args = ap.parse_args(argv)
-    path = Path(args.figures) / "aoi_paper_results.json"
-    try:
-        results = json.loads(path.read_text())
-        found = settings(results)
-        evaluation = results.get("evaluation", {}).get(SCENARIO, {})
-        heuristics_s = {h: float(evaluation[h]["mean_aoi_s"]) for h in ("rstd", "max_aoi")
-                        if h in evaluation}  # fmt: skip
-    except (OSError, KeyError, ValueError, TypeError) as err:
-        print(f"error: {path}: cannot read the raw figures ({err!r})", file=sys.stderr)
-        return 2
-    if not found:
-        print(f"error: {path}: no runs under {BLOCK}", file=sys.stderr)
-        return 2
-    print(f"{draw(found, heuristics_s, Path(args.out))} runs drawn to {args.out}")
-    return 0
+    return figure_main(__doc__, "aoi_paper_thesis_settings.png", BLOCK, read, draw, argv)
 
 
 if __name__ == "__main__":
