@@ -339,6 +339,32 @@ class DqnLearner:
             return torch.stack([idx // (m * ls), (idx // ls) % m, idx % ls], dim=-1)
         return torch.stack([v.argmin(dim=-1) for v in values], dim=-1)
 
+    def greedy_actions(
+        self, net: torch.nn.Module, x: torch.Tensor, penalty: torch.Tensor | None
+    ) -> torch.Tensor:
+        """(A, N, 3) argmin actions of `net`: greedy_from_values(joint_values(...)), ties
+        aside, and for the additive head without forming the (J + 1) x M x L values. A row's
+        values are Q(j) + Q(j, m) + Q(j, l), so its best is at the row's best modulation and
+        best speed (floating-point addition is monotonic, so the rounded sums agree), and the
+        sensor is the argmin of those bests."""
+        if not (isinstance(net, SensorQNets) and net.additive):
+            return self.greedy_from_values(self.joint_values(net, x, penalty))
+        m = self.heads[1]
+        scores = net.row_scores(x)  # (A, N, J + 1, 1 + M + L)
+        best_m = scores[..., 1 : 1 + m].min(dim=-1)
+        best_l = scores[..., 1 + m :].min(dim=-1)
+        row_best = scores[..., 0] + best_m.values + best_l.values
+        sensor = (row_best if penalty is None else row_best + penalty).argmin(dim=-1)
+        pick = sensor[..., None]
+        return torch.stack(
+            [
+                sensor,
+                best_m.indices.gather(-1, pick)[..., 0],
+                best_l.indices.gather(-1, pick)[..., 0],
+            ],
+            dim=-1,
+        )
+
     def taken_values(self, values: list[torch.Tensor], action: torch.Tensor) -> torch.Tensor:
         if self.flat_layout:
             q = values[0]
@@ -403,7 +429,7 @@ class DqnLearner:
             xn = self._inputs(batch.next_obs)
             penalty = self._sensor_penalty(batch.next_mask)
             if cfg.double_dqn:
-                best = self.greedy_from_values(self.joint_values(self.q, xn, penalty))
+                best = self.greedy_actions(self.q, xn, penalty)
                 next_value = self.values_at(self.q_target, xn, best, penalty)
             else:
                 target_values = self.joint_values(self.q_target, xn, penalty)

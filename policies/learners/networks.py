@@ -115,12 +115,14 @@ class _SensorLayer(torch.autograd.Function):
     the same gradients bit for bit, with the backward pass written out: the gradients that
     reach h from the next layer and from m are summed, and relu's mask applied, in one buffer
     of (A, N, J, h) instead of three (a third of a paper-scale MF-HPPO minibatch's time went
-    into such elementwise passes over 41 MB)."""
+    into such elementwise passes over 41 MB). Where only one of h and m is used, the other's
+    gradient is not formed (None) and takes no pass."""
 
     @staticmethod
     def forward(
         ctx: Any, x: torch.Tensor, w: torch.Tensor, add: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
+        ctx.set_materialize_grads(False)
         rows = _product_rows(x, w)
         h = _rows_product(rows, w).reshape(*x.shape[:3], w.shape[-1])
         h = h.add_(add[:, :, None]).relu_()
@@ -130,10 +132,20 @@ class _SensorLayer(torch.autograd.Function):
         return h, h.sum(dim=2) * (1.0 / h.shape[2])
 
     @staticmethod
-    def backward(ctx: Any, g_h: torch.Tensor, g_m: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+    def backward(
+        ctx: Any, g_h: torch.Tensor | None, g_m: torch.Tensor | None
+    ) -> tuple[torch.Tensor | None, ...]:
         rows, w, h = ctx.saved_tensors
-        g = g_h + (g_m * (1.0 / h.shape[2]))[:, :, None]
-        g.masked_fill_(h <= 0, 0.0)  # relu's backward (threshold_backward), in place
+        if g_h is None and g_m is None:
+            return None, None, None
+        if g_m is None:
+            g_out = g_h
+        else:
+            g_mean = (g_m * (1.0 / h.shape[2]))[:, :, None].expand_as(h)
+            g_out = g_mean if g_h is None else g_h + g_mean
+        # relu's backward as autograd forms it: aten's threshold_backward, a tenth of the time
+        # of masked_fill_ or where with a boolean mask of this size
+        g = torch.ops.aten.threshold_backward(g_out, h, 0.0)
         g_add = g.sum(dim=2)
         g_rows = g.reshape(*rows.shape[:-1], g.shape[-1])
         g_x = None
@@ -221,36 +233,55 @@ class SensorQNets(nn.Module):
         if branching:
             self.wb, self.bb = param(h2, h2, sum(branching)), param(h2, sum(branching))
 
-    def hidden(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(A, N, F) -> every sensor's second hidden layer (A, N, J, h2) and its mean over the
-        sensors (A, N, h2). The first layer's product with the UAV's own features is the same
-        for every sensor, so it is formed once per row and added to each sensor's."""
+    def _blocks(self, x: torch.Tensor) -> torch.Tensor:
+        """(A, N, F) -> each sensor's own features (A, N, J, per). The blocks are observations
+        wherever this network is used (in MF-HPPO's actor x also holds the LSTM's outputs),
+        so no gradient is formed for them."""
         a, n, _ = x.shape
-        j = self.n_sensors
+        blocks = x[..., self.own :].detach().reshape(a, n, self.per, self.n_sensors)
+        return blocks.transpose(-1, -2)
+
+    def _first_layer(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(A, N, F) -> every sensor's first hidden layer (A, N, J, h1), the second layer's
+        term shared by the row's sensors, from the first layer's mean (A, N, h2), and the
+        first layer's own-features term (A, N, h1). That product with the UAV's own features
+        is the same for every sensor, so it is formed once per row and added to each
+        sensor's."""
+        a, n, _ = x.shape
         own = x[..., : self.own]
         if self.shared:
             agent_id = torch.eye(a, dtype=x.dtype, device=x.device)[:, None, :].expand(a, n, a)
             own = torch.cat([own, agent_id], dim=-1)
         own_in = own.shape[-1]
-        # (A, N, J, per); the blocks are observations wherever this network is used (in MF-HPPO's
-        # actor x also holds the LSTM's outputs), so no gradient is formed for them
-        blocks = x[..., self.own :].detach().reshape(a, n, self.per, j).transpose(-1, -2)
         own_term = own @ self.w1[:, :own_in] + self.b1[:, None]  # (A, N, h1)
-        h1, mean1 = sensor_layer(blocks, self.w1[:, own_in:], own_term)
-        context = mean1 @ self.u2 + self.b2[:, None]  # (A, N, h2)
+        h1, mean1 = sensor_layer(self._blocks(x), self.w1[:, own_in:], own_term)
+        return h1, mean1 @ self.u2 + self.b2[:, None], own_term
+
+    def hidden(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(A, N, F) -> every sensor's second hidden layer (A, N, J, h2) and its mean over the
+        sensors (A, N, h2)."""
+        h1, context, _ = self._first_layer(x)
         return sensor_layer(h1, self.w2, context)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         a, n, _ = x.shape
         j = self.n_sensors
-        h2, ctx2 = self.hidden(x)
-        q_sensor = _per_agent(h2, self.w3) + self.b3[:, None, None]  # (A, N, J, out)
-        q_nobody = ctx2 @ self.wn + self.bn[:, None]  # (A, N, out)
-        q = torch.cat([q_sensor, q_nobody[:, :, None, :]], dim=2)
+        q, ctx2 = self._scores(x)
         if self.branching:
             q_rest = ctx2 @ self.wb + self.bb[:, None]  # (A, N, M + L)
             return torch.cat([q[..., 0], q_rest], dim=-1)
         return self._rows(q).reshape(a, n, (j + 1) * self.out_per_sensor)
+
+    def row_scores(self, x: torch.Tensor) -> torch.Tensor:
+        """The scorer's outputs of every sensor's row and of "nobody" (A, N, J + 1, out): an
+        additive row's 1 + M + L values before _rows sums them into M * L."""
+        return self._scores(x)[0]
+
+    def _scores(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h2, ctx2 = self.hidden(x)
+        q_sensor = _per_agent(h2, self.w3) + self.b3[:, None, None]  # (A, N, J, out)
+        q_nobody = ctx2 @ self.wn + self.bn[:, None]  # (A, N, out)
+        return torch.cat([q_sensor, q_nobody[:, :, None, :]], dim=2), ctx2
 
     def _rows(self, q: torch.Tensor) -> torch.Tensor:
         """(..., out) the scorer's outputs of a row -> (..., M * L) its flat-layout values."""
@@ -262,16 +293,35 @@ class SensorQNets(nn.Module):
 
     def forward_at(self, x: torch.Tensor, sensor: torch.Tensor) -> torch.Tensor:
         """The flat layout's values (flat or additive head) of one sensor row per input,
-        (A, N, M * L): `sensor` (A, N) in 0..J (J: "nobody"). The same numbers as forward's,
-        without scoring the other sensors' outputs; what the TD loss needs of the taken action
-        and of the target."""
+        (A, N, M * L): `sensor` (A, N) in 0..J (J: "nobody"). The same numbers as forward's
+        (to rounding), without the parts of the network that they do not depend on: what the
+        TD loss needs of the taken action and of the target. A sensor's value needs every
+        sensor's first layer (through its mean) but only its own row of the second, the wide
+        one; only a "nobody" value needs the second layer of every sensor (its mean), and it
+        is formed for those inputs alone."""
         if self.branching:
             raise ValueError("forward_at is for the flat head")
         a, n, _ = x.shape
         j = self.n_sensors
-        h2, ctx2 = self.hidden(x)
-        index = sensor.clamp(max=j - 1)[:, :, None, None].expand(a, n, 1, h2.shape[-1])
-        chosen = torch.gather(h2, 2, index)[:, :, 0]  # (A, N, h2)
-        q_sensor = chosen @ self.w3 + self.b3[:, None]
-        q_nobody = ctx2 @ self.wn + self.bn[:, None]
-        return self._rows(torch.where((sensor == j)[..., None], q_nobody, q_sensor))
+        h1, context, own_term = self._first_layer(x)
+        # the chosen sensor's first layer again, from its own block, so that no gradient of
+        # the whole h1 is formed for it
+        blocks = self._blocks(x)
+        index = sensor.clamp(max=j - 1)[:, :, None, None].expand(a, n, 1, self.per)
+        chosen_block = torch.gather(blocks, 2, index)[:, :, 0]  # (A, N, per)
+        own_in = self.w1.shape[1] - self.per
+        chosen1 = torch.relu(chosen_block @ self.w1[:, own_in:] + own_term)  # (A, N, h1)
+        chosen2 = torch.relu(chosen1 @ self.w2 + context)  # (A, N, h2)
+        q = (chosen2 @ self.w3 + self.b3[:, None]).reshape(a * n, -1)
+        nobody = sensor == j
+        copy_of_agent = torch.arange(a, device=x.device) if not self.shared else None
+        for k in range(self.w2.shape[0]):  # the inputs of each weight copy
+            rows = nobody if copy_of_agent is None else nobody & (copy_of_agent[:, None] == k)
+            flat = rows.reshape(-1).nonzero()[:, 0]
+            if flat.numel() == 0:
+                continue
+            h1_rows = h1.reshape(a * n, j, -1)[flat][None]  # (1, R, J, h1)
+            add = context.reshape(a * n, -1)[flat][None]
+            _, ctx2 = sensor_layer(h1_rows, self.w2[k : k + 1], add)  # (1, R, h2)
+            q = q.index_put((flat,), ctx2[0] @ self.wn[k] + self.bn[k])
+        return self._rows(q.reshape(a, n, -1))

@@ -169,6 +169,28 @@ def test_the_update_takes_the_values_that_the_full_output_gives(algo: str, head:
     torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.parametrize("head", ["additive", "flat"])
+def test_the_targets_greedy_actions_are_the_argmin_of_the_joint_values(head: str) -> None:
+    """The double-DQN target's argmin, which for the additive head is formed row by row
+    without the (J + 1) x M x L values, is the argmin of those values."""
+    scenario = load_scenario(ROOT / "scenarios" / "demo.yaml")
+    agent = DqnLearner(scenario, DqnConfig(**{**PRESETS["madrl_sa"], "head": head}), 0, "cpu")
+    rng = np.random.default_rng(8)
+    a, n, j = agent.n_agents, 64, agent.n_sensors
+    x = torch.as_tensor(rng.uniform(-1, 1, (a, n, agent.n_features)), dtype=torch.float32)
+    mask = rng.random((a, n, j + 1)) < 0.3
+    mask[..., j] = True
+    mask[0, :5, :j] = False  # no sensor in range: "nobody" is the only choice allowed
+    with torch.no_grad():
+        for penalty in (agent._sensor_penalty(mask), None):
+            want = agent.greedy_from_values(agent.joint_values(agent.q, x, penalty))
+            got = agent.greedy_actions(agent.q, x, penalty)
+            assert torch.equal(got, want)
+            assert len(torch.unique(got[..., 1])) > 1 and len(torch.unique(got[..., 2])) > 1
+            if penalty is not None:
+                assert torch.all(got[0, :5, 0] == j) and torch.all(got[1:, :, 0] < j)
+
+
 def matmul_flops(step: Callable[[], object]) -> int:
     with FlopCounterMode(display=False) as counter:
         step()
@@ -181,21 +203,26 @@ def test_the_products_with_the_own_features_and_the_unused_rows_are_skipped(
     shared: bool, additive: tuple[int, int] | None
 ) -> None:
     """The speed-up without a clock: the matrix-product FLOPs are those of the first layer's
-    own-features product formed once per input (not once per sensor), and forward_at scores
-    one sensor row and "nobody" instead of all J + 1 (benchmarks/compute_floor.py counts the
-    same way)."""
+    own-features product formed once per input (not once per sensor), and forward_at forms
+    the second layer and the scorer of the chosen sensor's row alone (and its first layer a
+    second time, so that no gradient of every sensor's first layer is formed for it), and
+    the second layer of every sensor only for the inputs valued at "nobody"
+    (benchmarks/compute_floor.py counts the same way)."""
     net = make_net(shared, None, additive=additive)
     a, n, (h1, h2) = 3, 4, (7, 5)
     own_in = OWN + (a if shared else 0)
     scorer = 1 + sum(additive) if additive else 6
     x = inputs(6, n=n)
-    hidden = 2 * a * n * ((own_in + J * PER) * h1 + (J + 1) * h1 * h2)
+    first = 2 * a * n * ((own_in + J * PER) * h1 + h1 * h2)  # with the context product
+    hidden = first + 2 * a * n * J * h1 * h2
     with torch.no_grad():
         assert matmul_flops(lambda: net(x)) == hidden + 2 * a * n * (J + 1) * h2 * scorer
         sensor = torch.zeros(a, n, dtype=torch.int64)
-        assert (
-            matmul_flops(lambda: net.forward_at(x, sensor)) == hidden + 2 * a * n * 2 * h2 * scorer
-        )
+        one_row = first + 2 * a * n * (PER * h1 + h1 * h2 + h2 * scorer)  # its first layer again
+        assert matmul_flops(lambda: net.forward_at(x, sensor)) == one_row
+        sensor[0, 1] = sensor[2, 3] = J  # two inputs valued at "nobody"
+        nobody = 2 * (2 * J * h1 * h2 + 2 * h2 * scorer)
+        assert matmul_flops(lambda: net.forward_at(x, sensor)) == one_row + nobody
 
 
 def autograd_sensor_layer(
@@ -208,7 +235,12 @@ def autograd_sensor_layer(
 
 @pytest.mark.parametrize("copies", [5, 1])
 @pytest.mark.parametrize("x_grad", [False, True])
-def test_the_hand_written_layer_is_autograds_bit_for_bit(copies: int, x_grad: bool) -> None:
+@pytest.mark.parametrize("used", ["both", "h", "m"])
+def test_the_hand_written_layer_is_autograds_bit_for_bit(
+    copies: int, x_grad: bool, used: str
+) -> None:
+    """Both outputs in the loss, or one (forward_at uses only the mean of a "nobody" input's
+    second layer): the gradients that reach the other are then not formed."""
     g = torch.Generator().manual_seed(copies + 2 * x_grad)
     a, n, j, d, h = 5, 7, 30, 9, 16
     x0 = torch.randn(a, n, j, d, generator=g)
@@ -219,7 +251,8 @@ def test_the_hand_written_layer_is_autograds_bit_for_bit(copies: int, x_grad: bo
     for layer in (sensor_layer, autograd_sensor_layer):
         x, w, add = (t.clone().requires_grad_(t is not x0 or x_grad) for t in (x0, w0, add0))
         out_h, out_m = layer(x, w, add)
-        ((out_h * weight_h).sum() + (out_m * weight_m).sum()).backward()
+        loss_h, loss_m = (out_h * weight_h).sum(), (out_m * weight_m).sum()
+        {"both": loss_h + loss_m, "h": loss_h, "m": loss_m}[used].backward()
         grads.append([out_h.detach(), out_m.detach(), w.grad, add.grad, x.grad])
     for name, got, want in zip(("h", "m", "w", "add", "x"), *grads, strict=True):
         if want is None:
