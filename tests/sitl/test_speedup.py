@@ -87,7 +87,9 @@ def fly_mission(realtime, speedup: float) -> Track:
                 continue
             telemetry.append((m.time_boot_ms / 1000.0, m.x, m.y, m.z))
         assert ap.mission.state == M.MISSION_STATE_COMPLETE, "mission did not finish"
-        while truth[-1][4] != M.MISSION_STATE_COMPLETE:  # sampled after its step, too
+        # the fleet's thread samples a step after sending its messages: wait for the samples
+        # of the completion and of the step the last message came from
+        while truth[-1][4] != M.MISSION_STATE_COMPLETE or truth[-1][0] < telemetry[-1][0]:
             c.recv_match(blocking=True, timeout=0.05)
         return np.array(list(truth)), np.array(telemetry)
     finally:
