@@ -89,7 +89,8 @@ def fly_mission(realtime, speedup: float) -> Track:
         assert ap.mission.state == M.MISSION_STATE_COMPLETE, "mission did not finish"
         # the fleet's thread samples a step after sending its messages: wait for the samples
         # of the completion and of the step the last message came from
-        while truth[-1][4] != M.MISSION_STATE_COMPLETE or truth[-1][0] < telemetry[-1][0]:
+        last_message_s = telemetry[-1][0] if telemetry else 0.0
+        while truth[-1][4] != M.MISSION_STATE_COMPLETE or truth[-1][0] < last_message_s:
             c.recv_match(blocking=True, timeout=0.05)
         return np.array(list(truth)), np.array(telemetry)
     finally:
