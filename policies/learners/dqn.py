@@ -346,11 +346,13 @@ class DqnLearner:
         aside, and for the additive head without forming the (J + 1) x M x L values. A row's
         values are Q(j) + Q(j, m) + Q(j, l), so its best is at the row's best modulation and
         best speed (floating-point addition is monotonic, so the rounded sums agree), and the
-        sensor is the argmin of those bests."""
+        sensor is the argmin of those bests. Only the rows the penalty allows (0) are scored
+        (SensorQNets.row_scores); the others are +inf, never the argmin while one is allowed."""
         if not (isinstance(net, SensorQNets) and net.additive):
             return self.greedy_from_values(self.joint_values(net, x, penalty))
         m = self.heads[1]
-        scores = net.row_scores(x)  # (A, N, J + 1, 1 + M + L)
+        rows = None if penalty is None else penalty == 0
+        scores = net.row_scores(x, rows)  # (A, N, J + 1, 1 + M + L)
         best_m = scores[..., 1 : 1 + m].min(dim=-1)
         best_l = scores[..., 1 + m :].min(dim=-1)
         row_best = scores[..., 0] + best_m.values + best_l.values

@@ -272,10 +272,34 @@ class SensorQNets(nn.Module):
             return torch.cat([q[..., 0], q_rest], dim=-1)
         return self._rows(q).reshape(a, n, (j + 1) * self.out_per_sensor)
 
-    def row_scores(self, x: torch.Tensor) -> torch.Tensor:
+    def row_scores(self, x: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
         """The scorer's outputs of every sensor's row and of "nobody" (A, N, J + 1, out): an
-        additive row's 1 + M + L values before _rows sums them into M * L."""
-        return self._scores(x)[0]
+        additive row's 1 + M + L values before _rows sums them into M * L. With `rows`
+        (A, N, J + 1) bool, only those rows are scored and the others hold +inf: a sensor's
+        row needs its own second layer alone (beside every sensor's first, for the mean), so
+        the second layer is formed for the rows asked for, and for every sensor only where
+        "nobody" is asked for (its context is the mean of them all). The TD target's argmin
+        asks for the choices the mask allows, a sixth of the sensors at paper scale."""
+        if rows is None:
+            return self._scores(x)[0]
+        a, n, _ = x.shape
+        j = self.n_sensors
+        h1, context, _ = self._first_layer(x)
+        out = x.new_full((a, n, j + 1, self.w3.shape[-1]), math.inf)
+        copy_of_agent = torch.arange(a, device=x.device) if not self.shared else None
+        for k in range(self.w2.shape[0]):  # the rows of each weight copy
+            mine = rows if copy_of_agent is None else rows & (copy_of_agent[:, None, None] == k)
+            at = mine[..., :j].nonzero(as_tuple=True)
+            if at[0].numel():
+                h2 = torch.relu(h1[at] @ self.w2[k] + context[at[:2]])
+                out = out.index_put(at, h2 @ self.w3[k] + self.b3[k])
+            nobody = mine[..., j].nonzero(as_tuple=True)
+            if nobody[0].numel():
+                add = context[nobody][None]
+                _, ctx2 = sensor_layer(h1[nobody][None], self.w2[k : k + 1], add)
+                slot = (*nobody, torch.full_like(nobody[0], j))
+                out = out.index_put(slot, ctx2[0] @ self.wn[k] + self.bn[k])
+        return out
 
     def _scores(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h2, ctx2 = self.hidden(x)

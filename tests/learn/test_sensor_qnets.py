@@ -191,6 +191,28 @@ def test_the_targets_greedy_actions_are_the_argmin_of_the_joint_values(head: str
                 assert torch.all(got[0, :5, 0] == j) and torch.all(got[1:, :, 0] < j)
 
 
+@pytest.mark.parametrize("shared", [True, False])
+def test_the_rows_asked_for_are_scored_as_the_full_output_and_the_others_are_inf(
+    shared: bool,
+) -> None:
+    """row_scores with `rows` gives the full output's numbers on those rows (float64; shared
+    and per-UAV weights; inputs where "nobody" is asked for, alone or with sensors) and +inf
+    on every other row."""
+    net = make_net(shared, None, additive=(3, 2))
+    x = inputs(3, n=6)
+    rows = torch.as_tensor(np.random.default_rng(2).random((3, 6, J + 1)) < 0.4)
+    rows[0, 1] = False
+    rows[0, 1, J] = True  # "nobody" alone
+    rows[2, 3, J] = True
+    rows[1, 2] = False  # nothing asked for
+    assert rows[..., J].sum() >= 2 and (rows[..., :J].any(-1) & rows[..., J]).any()
+    with torch.no_grad():
+        full = net.row_scores(x)
+        part = net.row_scores(x, rows)
+    torch.testing.assert_close(part[rows], full[rows], rtol=1e-12, atol=1e-12)
+    assert torch.all(torch.isinf(part[~rows]) & (part[~rows] > 0))
+
+
 def matmul_flops(step: Callable[[], object]) -> int:
     with FlopCounterMode(display=False) as counter:
         step()
@@ -206,8 +228,9 @@ def test_the_products_with_the_own_features_and_the_unused_rows_are_skipped(
     own-features product formed once per input (not once per sensor), and forward_at forms
     the second layer and the scorer of the chosen sensor's row alone (and its first layer a
     second time, so that no gradient of every sensor's first layer is formed for it), and
-    the second layer of every sensor only for the inputs valued at "nobody"
-    (benchmarks/compute_floor.py counts the same way)."""
+    the second layer of every sensor only for the inputs valued at "nobody"; row_scores with
+    `rows` likewise for the rows asked for (benchmarks/compute_floor.py counts the same
+    way)."""
     net = make_net(shared, None, additive=additive)
     a, n, (h1, h2) = 3, 4, (7, 5)
     own_in = OWN + (a if shared else 0)
@@ -223,6 +246,12 @@ def test_the_products_with_the_own_features_and_the_unused_rows_are_skipped(
         sensor[0, 1] = sensor[2, 3] = J  # two inputs valued at "nobody"
         nobody = 2 * (2 * J * h1 * h2 + 2 * h2 * scorer)
         assert matmul_flops(lambda: net.forward_at(x, sensor)) == one_row + nobody
+        if additive:  # the target's argmin: the second layer and scorer of the rows asked for
+            rows = torch.zeros(a, n, J + 1, dtype=torch.bool)
+            rows[..., :2] = True  # two sensors of every input
+            rows[1, 0, J] = True  # and "nobody" of one
+            asked = 2 * a * n * 2 * (h1 * h2 + h2 * scorer) + nobody // 2
+            assert matmul_flops(lambda: net.row_scores(x, rows)) == first + asked
 
 
 def autograd_sensor_layer(
