@@ -279,11 +279,16 @@ class SensorQNets(nn.Module):
         row needs its own second layer alone (beside every sensor's first, for the mean), so
         the second layer is formed for the rows asked for, and for every sensor only where
         "nobody" is asked for (its context is the mean of them all). The TD target's argmin
-        asks for the choices the mask allows, a sixth of the sensors at paper scale."""
+        asks for the choices the mask allows, a sixth of the sensors at paper scale. Where
+        every input asks for "nobody" or most sensor rows are asked for, every sensor's
+        second layer is formed anyway, so the whole output is formed and the other rows set
+        to +inf."""
+        j = self.n_sensors
         if rows is None:
             return self._scores(x)[0]
+        if rows[..., j].all() or rows[..., :j].sum() * 2 > rows[..., :j].numel():
+            return self._scores(x)[0].masked_fill(~rows[..., None], math.inf)
         a, n, _ = x.shape
-        j = self.n_sensors
         h1, context, _ = self._first_layer(x)
         out = x.new_full((a, n, j + 1, self.w3.shape[-1]), math.inf)
         copy_of_agent = torch.arange(a, device=x.device) if not self.shared else None

@@ -192,19 +192,29 @@ def test_the_targets_greedy_actions_are_the_argmin_of_the_joint_values(head: str
 
 
 @pytest.mark.parametrize("shared", [True, False])
+@pytest.mark.parametrize("asked", ["some", "every nobody", "most", "all"])
 def test_the_rows_asked_for_are_scored_as_the_full_output_and_the_others_are_inf(
-    shared: bool,
+    shared: bool, asked: str
 ) -> None:
     """row_scores with `rows` gives the full output's numbers on those rows (float64; shared
-    and per-UAV weights; inputs where "nobody" is asked for, alone or with sensors) and +inf
-    on every other row."""
+    and per-UAV weights; inputs where "nobody" is asked for, alone or with sensors; an input
+    and a UAV with nothing asked for) and +inf on every other row, whether it forms the
+    rows asked for alone or (every input asking for "nobody", or most rows asked for) the
+    whole output."""
     net = make_net(shared, None, additive=(3, 2))
     x = inputs(3, n=6)
-    rows = torch.as_tensor(np.random.default_rng(2).random((3, 6, J + 1)) < 0.4)
+    share = 0.8 if asked in ("most", "all") else 0.4
+    rows = torch.as_tensor(np.random.default_rng(2).random((3, 6, J + 1)) < share)
     rows[0, 1] = False
     rows[0, 1, J] = True  # "nobody" alone
     rows[2, 3, J] = True
     rows[1, 2] = False  # nothing asked for
+    if asked == "some":
+        rows[1] = False  # nothing asked of one UAV
+    elif asked == "every nobody":
+        rows[..., J] = True
+    elif asked == "all":
+        rows[...] = True
     assert rows[..., J].sum() >= 2 and (rows[..., :J].any(-1) & rows[..., J]).any()
     with torch.no_grad():
         full = net.row_scores(x)
