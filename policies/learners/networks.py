@@ -297,13 +297,13 @@ class SensorQNets(nn.Module):
             at = mine[..., :j].nonzero(as_tuple=True)
             if at[0].numel():
                 h2 = torch.relu(h1[at] @ self.w2[k] + context[at[:2]])
-                out = out.index_put(at, h2 @ self.w3[k] + self.b3[k])
+                out.index_put_(at, h2 @ self.w3[k] + self.b3[k])
             nobody = mine[..., j].nonzero(as_tuple=True)
             if nobody[0].numel():
                 add = context[nobody][None]
                 _, ctx2 = sensor_layer(h1[nobody][None], self.w2[k : k + 1], add)
                 slot = (*nobody, torch.full_like(nobody[0], j))
-                out = out.index_put(slot, ctx2[0] @ self.wn[k] + self.bn[k])
+                out.index_put_(slot, ctx2[0] @ self.wn[k] + self.bn[k])
         return out
 
     def _scores(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
