@@ -295,9 +295,10 @@ class DqnLearner:
         self.updates = 0
 
     # ------------------------------------------------------------- values
-    def _inputs(self, obs: NDArray[np.float32]) -> torch.Tensor:
-        """(A, N, F) numpy -> masked tensor on the device."""
-        return torch.as_tensor(obs, device=self.device) * self.input_mask
+    def _inputs(self, obs: NDArray[np.float32] | NDArray[np.float16]) -> torch.Tensor:
+        """(A, N, F) numpy (float32, or the replay's float16) -> masked float32 tensor on the
+        device."""
+        return torch.as_tensor(obs, device=self.device).to(torch.float32) * self.input_mask
 
     def allowed_sensors(self, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
         """(..., J + 1) in-range mask -> the sensor choices the config allows: the in-range
