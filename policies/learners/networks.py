@@ -16,6 +16,14 @@ from typing import Any
 import torch
 from torch import nn
 
+NO_GRAD_CHUNK_BYTES = 2**22
+"""Where no gradient is formed, SensorQNets forms the first layer's mean over chunks of
+inputs whose (A, inputs, J, h1) layer takes about this many bytes, and keeps the mean only:
+the whole layer (10 x 100 x 100 x 64 floats in a paper-scale DQN update, 26 MB) made each
+elementwise pass over it a trip to memory. 1, 2 and 4 MB chunks were measured on this
+2-core CPU; 4 MB was the fastest (2.3 against 3.3 ms for the whole layer at two threads,
+3.9 against 6.4 at one)."""
+
 
 def _mlp(
     weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor], x: torch.Tensor
@@ -210,6 +218,7 @@ class SensorQNets(nn.Module):
             raise ValueError(f"additive widths {additive} do not make {out_per_sensor} outputs")
         self.n_agents = n_agents
         self.shared = shared
+        self.no_grad_chunk_bytes = NO_GRAD_CHUNK_BYTES
         self.own = own_features
         self.per = per_sensor_features
         self.n_sensors = n_sensors
@@ -241,21 +250,57 @@ class SensorQNets(nn.Module):
         blocks = x[..., self.own :].detach().reshape(a, n, self.per, self.n_sensors)
         return blocks.transpose(-1, -2)
 
-    def _first_layer(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(A, N, F) -> every sensor's first hidden layer (A, N, J, h1), the second layer's
-        term shared by the row's sensors, from the first layer's mean (A, N, h2), and the
-        first layer's own-features term (A, N, h1). That product with the UAV's own features
-        is the same for every sensor, so it is formed once per row and added to each
-        sensor's."""
+    def _own_term(self, x: torch.Tensor) -> torch.Tensor:
+        """(A, N, F) -> the first layer's product with the UAV's own features (and, shared,
+        its id) plus its bias, (A, N, h1). It is the same for every sensor, so it is formed
+        once per row and added to each sensor's product with its block."""
         a, n, _ = x.shape
         own = x[..., : self.own]
         if self.shared:
             agent_id = torch.eye(a, dtype=x.dtype, device=x.device)[:, None, :].expand(a, n, a)
             own = torch.cat([own, agent_id], dim=-1)
-        own_in = own.shape[-1]
-        own_term = own @ self.w1[:, :own_in] + self.b1[:, None]  # (A, N, h1)
-        h1, mean1 = sensor_layer(self._blocks(x), self.w1[:, own_in:], own_term)
+        return own @ self.w1[:, : own.shape[-1]] + self.b1[:, None]
+
+    def _sensor_weights(self) -> torch.Tensor:
+        """(copies, per, h1): the first layer's weights on a sensor's block."""
+        return self.w1[:, self.w1.shape[1] - self.per :]
+
+    def _first_layer(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(A, N, F) -> every sensor's first hidden layer (A, N, J, h1), the second layer's
+        term shared by the row's sensors, from the first layer's mean (A, N, h2), and the
+        first layer's own-features term (A, N, h1)."""
+        own_term = self._own_term(x)
+        h1, mean1 = sensor_layer(self._blocks(x), self._sensor_weights(), own_term)
         return h1, mean1 @ self.u2 + self.b2[:, None], own_term
+
+    def _context(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """_first_layer's context and own-features term without every sensor's first layer:
+        what the values of single rows need (forward_at, row_scores with rows). Where no
+        gradient is formed, the layer's mean is formed over chunks of the inputs
+        (NO_GRAD_CHUNK_BYTES); with one, over the whole layer, whose backward pass needs it."""
+        if torch.is_grad_enabled():
+            _, context, own_term = self._first_layer(x)
+            return context, own_term
+        a, n, _ = x.shape
+        own_term = self._own_term(x)
+        blocks, w = self._blocks(x), self._sensor_weights()
+        input_bytes = a * self.n_sensors * w.shape[-1] * x.element_size()
+        step = max(1, self.no_grad_chunk_bytes // input_bytes)
+        means = [
+            sensor_layer(blocks[:, s : s + step], w, own_term[:, s : s + step])[1]
+            for s in range(0, n, step)
+        ]
+        return torch.cat(means, dim=1) @ self.u2 + self.b2[:, None], own_term
+
+    def _nobody_values(
+        self, blocks: torch.Tensor, own_term: torch.Tensor, context: torch.Tensor, k: int
+    ) -> torch.Tensor:
+        """The scorer's outputs for "nobody" (R, out) of R inputs of weight copy k, from their
+        blocks (R, J, per), own-features terms and contexts (R, h): the mean of every sensor's
+        second layer, so both layers of every sensor, for these inputs alone."""
+        h1, _ = sensor_layer(blocks[None], self._sensor_weights()[k : k + 1], own_term[None])
+        _, ctx2 = sensor_layer(h1, self.w2[k : k + 1], context[None])
+        return ctx2[0] @ self.wn[k] + self.bn[k]
 
     def hidden(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(A, N, F) -> every sensor's second hidden layer (A, N, J, h2) and its mean over the
@@ -289,21 +334,21 @@ class SensorQNets(nn.Module):
         if rows[..., j].all() or rows[..., :j].sum() * 2 > rows[..., :j].numel():
             return self._scores(x)[0].masked_fill(~rows[..., None], math.inf)
         a, n, _ = x.shape
-        h1, context, _ = self._first_layer(x)
+        context, own_term = self._context(x)
+        blocks = self._blocks(x)
         out = x.new_full((a, n, j + 1, self.w3.shape[-1]), math.inf)
         copy_of_agent = torch.arange(a, device=x.device) if not self.shared else None
         for k in range(self.w2.shape[0]):  # the rows of each weight copy
             mine = rows if copy_of_agent is None else rows & (copy_of_agent[:, None, None] == k)
             at = mine[..., :j].nonzero(as_tuple=True)
             if at[0].numel():
-                h2 = torch.relu(h1[at] @ self.w2[k] + context[at[:2]])
+                h1 = torch.relu(blocks[at] @ self._sensor_weights()[k] + own_term[at[:2]])
+                h2 = torch.relu(h1 @ self.w2[k] + context[at[:2]])
                 out.index_put_(at, h2 @ self.w3[k] + self.b3[k])
             nobody = mine[..., j].nonzero(as_tuple=True)
             if nobody[0].numel():
-                add = context[nobody][None]
-                _, ctx2 = sensor_layer(h1[nobody][None], self.w2[k : k + 1], add)
-                slot = (*nobody, torch.full_like(nobody[0], j))
-                out.index_put_(slot, ctx2[0] @ self.wn[k] + self.bn[k])
+                values = self._nobody_values(blocks[nobody], own_term[nobody], context[nobody], k)
+                out.index_put_((*nobody, torch.full_like(nobody[0], j)), values)
         return out
 
     def _scores(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -332,25 +377,22 @@ class SensorQNets(nn.Module):
             raise ValueError("forward_at is for the flat head")
         a, n, _ = x.shape
         j = self.n_sensors
-        h1, context, own_term = self._first_layer(x)
+        context, own_term = self._context(x)
         # the chosen sensor's first layer again, from its own block, so that no gradient of
-        # the whole h1 is formed for it
+        # the whole first layer is formed for it
         blocks = self._blocks(x)
         index = sensor.clamp(max=j - 1)[:, :, None, None].expand(a, n, 1, self.per)
         chosen_block = torch.gather(blocks, 2, index)[:, :, 0]  # (A, N, per)
-        own_in = self.w1.shape[1] - self.per
-        chosen1 = torch.relu(chosen_block @ self.w1[:, own_in:] + own_term)  # (A, N, h1)
+        chosen1 = torch.relu(chosen_block @ self._sensor_weights() + own_term)  # (A, N, h1)
         chosen2 = torch.relu(chosen1 @ self.w2 + context)  # (A, N, h2)
         q = (chosen2 @ self.w3 + self.b3[:, None]).reshape(a * n, -1)
         nobody = sensor == j
         copy_of_agent = torch.arange(a, device=x.device) if not self.shared else None
         for k in range(self.w2.shape[0]):  # the inputs of each weight copy
             rows = nobody if copy_of_agent is None else nobody & (copy_of_agent[:, None] == k)
-            flat = rows.reshape(-1).nonzero()[:, 0]
-            if flat.numel() == 0:
+            at = rows.nonzero(as_tuple=True)
+            if at[0].numel() == 0:
                 continue
-            h1_rows = h1.reshape(a * n, j, -1)[flat][None]  # (1, R, J, h1)
-            add = context.reshape(a * n, -1)[flat][None]
-            _, ctx2 = sensor_layer(h1_rows, self.w2[k : k + 1], add)  # (1, R, h2)
-            q = q.index_put((flat,), ctx2[0] @ self.wn[k] + self.bn[k])
+            values = self._nobody_values(blocks[at], own_term[at], context[at], k)
+            q = q.index_put((at[0] * n + at[1],), values)
         return self._rows(q.reshape(a, n, -1))

@@ -223,6 +223,47 @@ def test_the_rows_asked_for_are_scored_as_the_full_output_and_the_others_are_inf
     assert torch.all(torch.isinf(part[~rows]) & (part[~rows] > 0))
 
 
+def count_calls(monkeypatch: pytest.MonkeyPatch, module: object, name: str) -> list[int]:
+    """Count the calls of module.name from now on (one entry per call)."""
+    calls: list[int] = []
+    function = getattr(module, name)
+
+    def counted(*args: object) -> object:
+        calls.append(1)
+        return function(*args)
+
+    monkeypatch.setattr(module, name, counted)
+    return calls
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_the_first_layers_mean_over_chunks_of_inputs_is_the_whole_layers(
+    shared: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Without a gradient, the first layer's mean is formed over chunks of the inputs: the
+    one-row values and the scored rows are the same (float64) with chunks of one, two or
+    three inputs as with the whole layer at once, and the chunking is in use at a paper-scale
+    DQN update's sizes."""
+    net = make_net(shared, None, additive=(3, 2))
+    x = inputs(4, n=7)
+    sensor = torch.as_tensor(np.random.default_rng(3).integers(0, J + 1, (3, 7)))
+    rows = torch.as_tensor(np.random.default_rng(4).random((3, 7, J + 1)) < 0.3)
+    rows[1, 2, J] = True
+    layer_bytes = 3 * J * 7 * 8  # one input's (A, 1, J, h1) float64 layer
+    with torch.no_grad():
+        whole = net.forward_at(x, sensor), net.row_scores(x, rows)
+        for per_chunk in (1, 2, 3):
+            net.no_grad_chunk_bytes = per_chunk * layer_bytes
+            torch.testing.assert_close(net.forward_at(x, sensor), whole[0], rtol=0, atol=1e-12)
+            torch.testing.assert_close(net.row_scores(x, rows), whole[1], rtol=0, atol=1e-12)
+            calls = count_calls(monkeypatch, networks, "sensor_layer")
+            net._context(x)
+            monkeypatch.undo()
+            assert len(calls) == -(-7 // per_chunk)  # one layer per chunk
+    paper_input_bytes = 10 * 100 * 64 * 4  # 10 UAVs, 100 sensors, 64 units, float32
+    assert networks.NO_GRAD_CHUNK_BYTES // paper_input_bytes < 100  # of the 100 transitions
+
+
 def matmul_flops(step: Callable[[], object]) -> int:
     with FlopCounterMode(display=False) as counter:
         step()
@@ -253,14 +294,14 @@ def test_the_products_with_the_own_features_and_the_unused_rows_are_skipped(
         sensor = torch.zeros(a, n, dtype=torch.int64)
         one_row = first + 2 * a * n * (PER * h1 + h1 * h2 + h2 * scorer)  # its first layer again
         assert matmul_flops(lambda: net.forward_at(x, sensor)) == one_row
-        sensor[0, 1] = sensor[2, 3] = J  # two inputs valued at "nobody"
-        nobody = 2 * (2 * J * h1 * h2 + 2 * h2 * scorer)
+        sensor[0, 1] = sensor[2, 3] = J  # two inputs valued at "nobody": both layers again
+        nobody = 2 * (2 * J * (PER * h1 + h1 * h2) + 2 * h2 * scorer)
         assert matmul_flops(lambda: net.forward_at(x, sensor)) == one_row + nobody
-        if additive:  # the target's argmin: the second layer and scorer of the rows asked for
+        if additive:  # the target's argmin: the three layers of the rows asked for
             rows = torch.zeros(a, n, J + 1, dtype=torch.bool)
             rows[..., :2] = True  # two sensors of every input
             rows[1, 0, J] = True  # and "nobody" of one
-            asked = 2 * a * n * 2 * (h1 * h2 + h2 * scorer) + nobody // 2
+            asked = 2 * a * n * 2 * (PER * h1 + h1 * h2 + h2 * scorer) + nobody // 2
             assert matmul_flops(lambda: net.row_scores(x, rows)) == first + asked
 
 
