@@ -20,9 +20,9 @@ NO_GRAD_CHUNK_BYTES = 2**22
 """Where no gradient is formed, SensorQNets forms the first layer's mean over chunks of
 inputs whose (A, inputs, J, h1) layer takes about this many bytes, and keeps the mean only:
 the whole layer (10 x 100 x 100 x 64 floats in a paper-scale DQN update, 26 MB) made each
-elementwise pass over it a trip to memory. 1, 2 and 4 MB chunks were measured on this
-2-core CPU; 4 MB was the fastest (2.3 against 3.3 ms for the whole layer at two threads,
-3.9 against 6.4 at one)."""
+elementwise pass over it a trip to memory. Chunks of 0.5 to 4 MB were timed on this 2-core
+CPU (the first layer alone); 4 MB was the fastest (2.3 against 3.2-3.4 ms for the whole
+layer at two threads, 3.9 against 6.2-6.7 at one)."""
 
 
 def _mlp(
