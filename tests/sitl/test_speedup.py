@@ -12,7 +12,6 @@ simulated time it is stamped with, at either speed.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -74,8 +73,10 @@ def fly_mission(realtime, speedup: float) -> Track:
         c.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
         c.mav.command_long_send(1, 1, M.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0)
         telemetry = []
-        t_end = time.monotonic() + 40.0 / speedup + 10
-        while time.monotonic() < t_end:
+        # bounded in simulated seconds, so a loaded machine only slows it down (pytest's
+        # timeout bounds a stalled fleet)
+        end_s = rt.fleet.time_s + 40.0
+        while rt.fleet.time_s < end_s:
             m = c.recv_match(
                 type=["LOCAL_POSITION_NED", "MISSION_CURRENT"], blocking=True, timeout=1
             )
