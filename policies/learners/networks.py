@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import torch
@@ -292,6 +292,17 @@ class SensorQNets(nn.Module):
         ]
         return torch.cat(means, dim=1) @ self.u2 + self.b2[:, None], own_term
 
+    def _per_copy(self, mask: torch.Tensor) -> Iterator[tuple[int, torch.Tensor]]:
+        """Each weight copy k with the part of `mask` (A, N, ...) that its inputs hold: the
+        whole mask for one shared copy, UAV k's part for per-UAV copies."""
+        if self.shared:
+            yield 0, mask
+            return
+        agent = torch.arange(mask.shape[0], device=mask.device)
+        agent = agent.reshape(-1, *([1] * (mask.dim() - 1)))
+        for k in range(self.w2.shape[0]):
+            yield k, mask & (agent == k)
+
     def _nobody_values(
         self, blocks: torch.Tensor, own_term: torch.Tensor, context: torch.Tensor, k: int
     ) -> torch.Tensor:
@@ -337,9 +348,7 @@ class SensorQNets(nn.Module):
         context, own_term = self._context(x)
         blocks = self._blocks(x)
         out = x.new_full((a, n, j + 1, self.w3.shape[-1]), math.inf)
-        copy_of_agent = torch.arange(a, device=x.device) if not self.shared else None
-        for k in range(self.w2.shape[0]):  # the rows of each weight copy
-            mine = rows if copy_of_agent is None else rows & (copy_of_agent[:, None, None] == k)
+        for k, mine in self._per_copy(rows):
             at = mine[..., :j].nonzero(as_tuple=True)
             if at[0].numel():
                 h1 = torch.relu(blocks[at] @ self._sensor_weights()[k] + own_term[at[:2]])
@@ -386,10 +395,7 @@ class SensorQNets(nn.Module):
         chosen1 = torch.relu(chosen_block @ self._sensor_weights() + own_term)  # (A, N, h1)
         chosen2 = torch.relu(chosen1 @ self.w2 + context)  # (A, N, h2)
         q = (chosen2 @ self.w3 + self.b3[:, None]).reshape(a * n, -1)
-        nobody = sensor == j
-        copy_of_agent = torch.arange(a, device=x.device) if not self.shared else None
-        for k in range(self.w2.shape[0]):  # the inputs of each weight copy
-            rows = nobody if copy_of_agent is None else nobody & (copy_of_agent[:, None] == k)
+        for k, rows in self._per_copy(sensor == j):
             at = rows.nonzero(as_tuple=True)
             if at[0].numel() == 0:
                 continue
