@@ -16,13 +16,16 @@ from typing import Any
 import torch
 from torch import nn
 
-NO_GRAD_CHUNK_BYTES = 2**22
-"""Where no gradient is formed, SensorQNets forms the first layer's mean over chunks of
-inputs whose (A, inputs, J, h1) layer takes about this many bytes, and keeps the mean only:
-the whole layer (10 x 100 x 100 x 64 floats in a paper-scale DQN update, 26 MB) made each
-elementwise pass over it a trip to memory. Chunks of 0.5 to 4 MB were timed on this 2-core
-CPU (the first layer alone); 4 MB was the fastest (2.3 against 3.2-3.4 ms for the whole
-layer at two threads, 3.9 against 6.2-6.7 at one)."""
+MEAN_CHUNK_BYTES = 2**22
+"""Where only the first layer's mean over the sensors is needed (the values of single rows),
+SensorQNets forms it over chunks of inputs whose (A, inputs, J, h1) layer takes about this
+many bytes, and keeps the mean only: the whole layer (10 x 100 x 100 x 64 floats in a
+paper-scale DQN update, 26 MB) made each elementwise pass over it a trip to memory. With a
+gradient, the backward pass forms each chunk's layer again (`sensor_mean`). Chunks of 0.5
+to 4 MB were timed on this 2-core CPU (the first layer alone): without a gradient 4 MB was
+the fastest (2.3 against 3.2-3.4 ms for the whole layer at two threads, 3.9 against 6.2-6.7
+at one); with one, forward and backward, 2-4 MB (7.5-7.8 against 10.8 ms at two threads,
+2026-12-25)."""
 
 
 def _mlp(
@@ -181,6 +184,72 @@ def sensor_layer(
     return h, h.sum(dim=2) * (1.0 / h.shape[2])
 
 
+def _chunk_layer(
+    x: torch.Tensor, w: torch.Tensor, add: torch.Tensor, start: int, step: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Inputs start..start + step of sensor_layer's product before relu, x w + add, (A,
+    step, J, h), and their product rows."""
+    rows = _product_rows(x[:, start : start + step], w)
+    pre = _rows_product(rows, w).reshape(x.shape[0], -1, x.shape[2], w.shape[-1])
+    return pre.add_(add[:, start : start + step, None]), rows
+
+
+def _chunked_mean(x: torch.Tensor, w: torch.Tensor, add: torch.Tensor, step: int) -> torch.Tensor:
+    means = [
+        _chunk_layer(x, w, add, s, step)[0].relu_().sum(dim=2) * (1.0 / x.shape[2])
+        for s in range(0, x.shape[1], step)
+    ]
+    return torch.cat(means, dim=1)
+
+
+class _SensorMean(torch.autograd.Function):
+    """sensor_layer's mean alone, formed over chunks of `step` inputs; the backward pass
+    forms each chunk's layer again instead of keeping the whole one, so that its elementwise
+    passes stay in cache."""
+
+    @staticmethod
+    def forward(
+        ctx: Any, x: torch.Tensor, w: torch.Tensor, add: torch.Tensor, step: int
+    ) -> torch.Tensor:
+        ctx.save_for_backward(x, w, add)
+        ctx.step = step
+        return _chunked_mean(x, w, add, step)
+
+    @staticmethod
+    def backward(ctx: Any, g_m: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        x, w, add = ctx.saved_tensors
+        g_m = g_m * (1.0 / x.shape[2])
+        g_w = torch.zeros_like(w)
+        g_add = torch.empty_like(add)
+        g_x = torch.empty_like(x) if ctx.needs_input_grad[0] else None
+        for s in range(0, x.shape[1], ctx.step):
+            pre, rows = _chunk_layer(x, w, add, s, ctx.step)
+            g = torch.ops.aten.threshold_backward(
+                g_m[:, s : s + ctx.step, None].expand_as(pre), pre, 0.0
+            )
+            g_add[:, s : s + ctx.step] = g.sum(dim=2)
+            g_rows = g.reshape(*rows.shape[:-1], g.shape[-1])
+            if w.shape[0] == 1:
+                g_w[0].addmm_(rows.t(), g_rows)
+            else:
+                g_w.baddbmm_(rows.transpose(1, 2), g_rows)
+            if g_x is not None:
+                chunk = g_x[:, s : s + ctx.step]
+                chunk.copy_((g_rows @ w.transpose(1, 2)).reshape(chunk.shape))
+        return g_x, g_w, g_add, None
+
+
+def sensor_mean(x: torch.Tensor, w: torch.Tensor, add: torch.Tensor, step: int) -> torch.Tensor:
+    """sensor_layer's mean over the sensors (A, N, h) alone, formed over chunks of `step`
+    inputs and never keeping the whole layer; with a gradient to form, its backward pass
+    forms each chunk's layer again. The same values as sensor_layer's mean; the gradient of
+    w is summed chunk by chunk, so it differs from sensor_layer's by rounding."""
+    if torch.is_grad_enabled() and (w.requires_grad or add.requires_grad or x.requires_grad):
+        mean: torch.Tensor = _SensorMean.apply(x, w, add, step)
+        return mean
+    return _chunked_mean(x, w, add, step)
+
+
 class SensorQNets(nn.Module):
     """Per-sensor Q networks for I agents, one weight set shared by every sensor: sensor j's
     row is scored from the UAV's own features and sensor j's own features (its uasnet-obs/1
@@ -218,7 +287,7 @@ class SensorQNets(nn.Module):
             raise ValueError(f"additive widths {additive} do not make {out_per_sensor} outputs")
         self.n_agents = n_agents
         self.shared = shared
-        self.no_grad_chunk_bytes = NO_GRAD_CHUNK_BYTES
+        self.mean_chunk_bytes = MEAN_CHUNK_BYTES
         self.own = own_features
         self.per = per_sensor_features
         self.n_sensors = n_sensors
@@ -274,23 +343,15 @@ class SensorQNets(nn.Module):
         return h1, mean1 @ self.u2 + self.b2[:, None], own_term
 
     def _context(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """_first_layer's context and own-features term without every sensor's first layer:
-        what the values of single rows need (forward_at, row_scores with rows). Where no
-        gradient is formed, the layer's mean is formed over chunks of the inputs
-        (NO_GRAD_CHUNK_BYTES); with one, over the whole layer, whose backward pass needs it."""
-        if torch.is_grad_enabled():
-            _, context, own_term = self._first_layer(x)
-            return context, own_term
-        a, n, _ = x.shape
+        """_first_layer's context and own-features term without keeping every sensor's first
+        layer: what the values of single rows need (forward_at, row_scores with rows). The
+        layer's mean is formed over chunks of the inputs (MEAN_CHUNK_BYTES, sensor_mean)."""
         own_term = self._own_term(x)
-        blocks, w = self._blocks(x), self._sensor_weights()
-        input_bytes = a * self.n_sensors * w.shape[-1] * x.element_size()
-        step = max(1, self.no_grad_chunk_bytes // input_bytes)
-        means = [
-            sensor_layer(blocks[:, s : s + step], w, own_term[:, s : s + step])[1]
-            for s in range(0, n, step)
-        ]
-        return torch.cat(means, dim=1) @ self.u2 + self.b2[:, None], own_term
+        w = self._sensor_weights()
+        input_bytes = x.shape[0] * self.n_sensors * w.shape[-1] * x.element_size()
+        step = max(1, self.mean_chunk_bytes // input_bytes)
+        mean1 = sensor_mean(self._blocks(x), w, own_term, step)
+        return mean1 @ self.u2 + self.b2[:, None], own_term
 
     def _per_copy(self, mask: torch.Tensor) -> Iterator[tuple[int, torch.Tensor]]:
         """Each weight copy k with the part of `mask` (A, N, ...) that its inputs hold: the

@@ -12,7 +12,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from policies.learners import networks
 from policies.learners.dqn import PRESETS, DqnConfig, DqnLearner
-from policies.learners.networks import SensorQNets, _per_agent, sensor_layer
+from policies.learners.networks import SensorQNets, _per_agent, sensor_layer, sensor_mean
 from scenarios.loader import load_scenario
 from tests.harness.paths import ROOT
 
@@ -240,28 +240,77 @@ def count_calls(monkeypatch: pytest.MonkeyPatch, module: object, name: str) -> l
 def test_the_first_layers_mean_over_chunks_of_inputs_is_the_whole_layers(
     shared: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Without a gradient, the first layer's mean is formed over chunks of the inputs: the
-    one-row values and the scored rows are the same (float64) with chunks of one, two or
-    three inputs as with the whole layer at once, and the chunking is in use at a paper-scale
-    DQN update's sizes."""
+    """The first layer's mean is formed over chunks of the inputs: the one-row values and the
+    scored rows are the same (float64) with chunks of one, two or three inputs as with the
+    whole layer at once, and so are the loss gradients of every weight through forward_at
+    (the backward pass forms each chunk's layer again); the chunking is in use at a
+    paper-scale DQN update's sizes."""
     net = make_net(shared, None, additive=(3, 2))
     x = inputs(4, n=7)
     sensor = torch.as_tensor(np.random.default_rng(3).integers(0, J + 1, (3, 7)))
     rows = torch.as_tensor(np.random.default_rng(4).random((3, 7, J + 1)) < 0.3)
     rows[1, 2, J] = True
+    weight = torch.randn(3, 7, 6, generator=torch.Generator().manual_seed(5), dtype=x.dtype)
+
+    def gradients() -> list[torch.Tensor]:
+        net.zero_grad()
+        (net.forward_at(x, sensor) * weight).sum().backward()
+        return [p.grad.clone() for p in net.parameters() if p.grad is not None]
+
     layer_bytes = 3 * J * 7 * 8  # one input's (A, 1, J, h1) float64 layer
+    net.mean_chunk_bytes = 7 * layer_bytes
+    whole_grads = gradients()
     with torch.no_grad():
         whole = net.forward_at(x, sensor), net.row_scores(x, rows)
-        for per_chunk in (1, 2, 3):
-            net.no_grad_chunk_bytes = per_chunk * layer_bytes
+    for per_chunk in (1, 2, 3):
+        net.mean_chunk_bytes = per_chunk * layer_bytes
+        for got, want in zip(gradients(), whole_grads, strict=True):
+            torch.testing.assert_close(got, want, rtol=0, atol=1e-12)
+        with torch.no_grad():
             torch.testing.assert_close(net.forward_at(x, sensor), whole[0], rtol=0, atol=1e-12)
             torch.testing.assert_close(net.row_scores(x, rows), whole[1], rtol=0, atol=1e-12)
-            calls = count_calls(monkeypatch, networks, "sensor_layer")
-            net._context(x)
+        for grad in (False, True):
+            calls = count_calls(monkeypatch, networks, "_chunk_layer")
+            with torch.set_grad_enabled(grad):
+                context, _ = net._context(x)
+            if grad:
+                context.sum().backward()
             monkeypatch.undo()
-            assert len(calls) == -(-7 // per_chunk)  # one layer per chunk
+            # one layer per chunk, and each again in the backward pass
+            assert len(calls) == (1 + grad) * -(-7 // per_chunk)
     paper_input_bytes = 10 * 100 * 64 * 4  # 10 UAVs, 100 sensors, 64 units, float32
-    assert networks.NO_GRAD_CHUNK_BYTES // paper_input_bytes < 100  # of the 100 transitions
+    assert networks.MEAN_CHUNK_BYTES // paper_input_bytes < 100  # of the 100 transitions
+
+
+@pytest.mark.parametrize("copies", [5, 1])
+@pytest.mark.parametrize("x_grad", [False, True])
+@pytest.mark.parametrize("step", [1, 3, 7])
+def test_the_chunked_mean_is_the_layers_mean_and_its_gradients(
+    copies: int, x_grad: bool, step: int
+) -> None:
+    """sensor_mean: sensor_layer's mean, the same numbers, and gradients (float64) equal to
+    autograd's through the whole layer to rounding: the gradient of w is summed chunk by
+    chunk."""
+    g = torch.Generator().manual_seed(copies + 2 * x_grad + 4 * step)
+    a, n, j, d, h = 5, 7, 30, 9, 16
+    x0 = torch.randn(a, n, j, d, generator=g, dtype=torch.float64)
+    w0 = torch.randn(copies, d, h, generator=g, dtype=torch.float64)
+    add0 = torch.randn(a, n, h, generator=g, dtype=torch.float64)
+    weight = torch.randn(a, n, h, generator=g, dtype=torch.float64)
+    grads = []
+    for mean in (lambda *t: sensor_mean(*t, step), lambda *t: autograd_sensor_layer(*t)[1]):
+        x, w, add = (t.clone().requires_grad_(t is not x0 or x_grad) for t in (x0, w0, add0))
+        out = mean(x, w, add)
+        (out * weight).sum().backward()
+        grads.append([out.detach(), w.grad, add.grad, x.grad])
+    for name, got, want in zip(("mean", "w", "add", "x"), *grads, strict=True):
+        if want is None:
+            assert got is None, name
+        else:
+            torch.testing.assert_close(got, want, rtol=0, atol=1e-12, msg=name)
+    with torch.no_grad():
+        plain = sensor_layer(x0, w0, add0)[1]
+        torch.testing.assert_close(sensor_mean(x0, w0, add0, step), plain, rtol=0, atol=1e-12)
 
 
 def matmul_flops(step: Callable[[], object]) -> int:
