@@ -28,6 +28,16 @@ at one); with one, forward and backward, 2-4 MB (7.5-7.8 against 10.8 ms at two 
 2026-12-25)."""
 
 
+NARROW_PRODUCT_WIDTH = 16
+"""SensorQNets' scorers ("nobody"'s, every sensor row's, the branching head's) with more than
+one but fewer than this many outputs form their products with the weights padded with zero
+columns to this width, and drop the extra outputs: this CPU's sgemm ran (100,000 x 64) @
+(64 x 11), the additive head's scorer at paper scale, in 7.8-8.1 ms, and the same product
+padded to 16 columns in 2.7-3.8 ms (2026-12-25, two threads; every width from 2 to 13 was
+slower than 16). A single column (MF-HPPO's scorer) was fastest as it is, and widths above
+16 gained nothing from padding."""
+
+
 def _mlp(
     weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor], x: torch.Tensor
 ) -> torch.Tensor:
@@ -117,6 +127,15 @@ def _product_rows(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
 
 def _rows_product(rows: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
     return rows @ w[0] if w.shape[0] == 1 else rows @ w
+
+
+def _narrow_product(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """x @ w, with w's columns padded to NARROW_PRODUCT_WIDTH where it has fewer (and more
+    than one)."""
+    width = w.shape[-1]
+    if not 1 < width < NARROW_PRODUCT_WIDTH:
+        return x @ w
+    return (x @ nn.functional.pad(w, (0, NARROW_PRODUCT_WIDTH - width)))[..., :width]
 
 
 class _SensorLayer(torch.autograd.Function):
@@ -372,7 +391,7 @@ class SensorQNets(nn.Module):
         second layer, so both layers of every sensor, for these inputs alone."""
         h1, _ = sensor_layer(blocks[None], self._sensor_weights()[k : k + 1], own_term[None])
         _, ctx2 = sensor_layer(h1, self.w2[k : k + 1], context[None])
-        return ctx2[0] @ self.wn[k] + self.bn[k]
+        return _narrow_product(ctx2[0], self.wn[k]) + self.bn[k]
 
     def hidden(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(A, N, F) -> every sensor's second hidden layer (A, N, J, h2) and its mean over the
@@ -385,7 +404,7 @@ class SensorQNets(nn.Module):
         j = self.n_sensors
         q, ctx2 = self._scores(x)
         if self.branching:
-            q_rest = ctx2 @ self.wb + self.bb[:, None]  # (A, N, M + L)
+            q_rest = _narrow_product(ctx2, self.wb) + self.bb[:, None]  # (A, N, M + L)
             return torch.cat([q[..., 0], q_rest], dim=-1)
         return self._rows(q).reshape(a, n, (j + 1) * self.out_per_sensor)
 
@@ -412,9 +431,13 @@ class SensorQNets(nn.Module):
         for k, mine in self._per_copy(rows):
             at = mine[..., :j].nonzero(as_tuple=True)
             if at[0].numel():
-                h1 = torch.relu(blocks[at] @ self._sensor_weights()[k] + own_term[at[:2]])
-                h2 = torch.relu(h1 @ self.w2[k] + context[at[:2]])
-                out.index_put_(at, h2 @ self.w3[k] + self.b3[k])
+                inputs = at[0] * n + at[1]  # index_select: a tenth of own_term[at[:2]]'s time
+                own = own_term.reshape(a * n, -1).index_select(0, inputs)
+                h1 = torch.relu(blocks[at] @ self._sensor_weights()[k] + own)
+                h2 = torch.relu(
+                    h1 @ self.w2[k] + context.reshape(a * n, -1).index_select(0, inputs)
+                )
+                out.index_put_(at, _narrow_product(h2, self.w3[k]) + self.b3[k])
             nobody = mine[..., j].nonzero(as_tuple=True)
             if nobody[0].numel():
                 values = self._nobody_values(blocks[nobody], own_term[nobody], context[nobody], k)
@@ -423,8 +446,10 @@ class SensorQNets(nn.Module):
 
     def _scores(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h2, ctx2 = self.hidden(x)
-        q_sensor = _per_agent(h2, self.w3) + self.b3[:, None, None]  # (A, N, J, out)
-        q_nobody = ctx2 @ self.wn + self.bn[:, None]  # (A, N, out)
+        rows = _product_rows(h2, self.w3)
+        q_sensor = _narrow_product(rows, self.w3[0] if self.w3.shape[0] == 1 else self.w3)
+        q_sensor = q_sensor.reshape(*h2.shape[:3], -1) + self.b3[:, None, None]  # (A, N, J, out)
+        q_nobody = _narrow_product(ctx2, self.wn) + self.bn[:, None]  # (A, N, out)
         return torch.cat([q_sensor, q_nobody[:, :, None, :]], dim=2), ctx2
 
     def _rows(self, q: torch.Tensor) -> torch.Tensor:
@@ -455,7 +480,7 @@ class SensorQNets(nn.Module):
         chosen_block = torch.gather(blocks, 2, index)[:, :, 0]  # (A, N, per)
         chosen1 = torch.relu(chosen_block @ self._sensor_weights() + own_term)  # (A, N, h1)
         chosen2 = torch.relu(chosen1 @ self.w2 + context)  # (A, N, h2)
-        q = (chosen2 @ self.w3 + self.b3[:, None]).reshape(a * n, -1)
+        q = (_narrow_product(chosen2, self.w3) + self.b3[:, None]).reshape(a * n, -1)
         for k, rows in self._per_copy(sensor == j):
             at = rows.nonzero(as_tuple=True)
             if at[0].numel() == 0:

@@ -313,6 +313,26 @@ def test_the_chunked_mean_is_the_layers_mean_and_its_gradients(
         torch.testing.assert_close(sensor_mean(x0, w0, add0, step), plain, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("width", [1, 2, 11, 16, 20])
+def test_a_narrow_product_is_the_product(width: int) -> None:
+    """Padded to NARROW_PRODUCT_WIDTH columns or not, the same numbers and gradients (float64)
+    in the shape of x @ w, for one weight copy and for a batch of them."""
+    g = torch.Generator().manual_seed(width)
+    for w_shape, x_shape in (((9, width), (4, 7, 9)), ((3, 9, width), (3, 7, 9))):
+        w = torch.randn(w_shape, generator=g, dtype=torch.float64, requires_grad=True)
+        x = torch.randn(x_shape, generator=g, dtype=torch.float64, requires_grad=True)
+        weight = torch.randn(*x_shape[:-1], width, generator=g, dtype=torch.float64)
+        grads = []
+        for product in (networks._narrow_product, torch.matmul):
+            out = product(x, w)
+            assert out.shape == (*x_shape[:-1], width)
+            (out * weight).sum().backward()
+            grads.append((out.detach(), x.grad, w.grad))
+            x.grad = w.grad = None
+        for got, want in zip(*grads, strict=True):
+            torch.testing.assert_close(got, want, rtol=0, atol=1e-12)
+
+
 def matmul_flops(step: Callable[[], object]) -> int:
     with FlopCounterMode(display=False) as counter:
         step()
@@ -330,11 +350,13 @@ def test_the_products_with_the_own_features_and_the_unused_rows_are_skipped(
     second time, so that no gradient of every sensor's first layer is formed for it), and
     the second layer of every sensor only for the inputs valued at "nobody"; row_scores with
     `rows` likewise for the rows asked for (benchmarks/compute_floor.py counts the same
-    way)."""
+    way). The scorers' products are formed at NARROW_PRODUCT_WIDTH outputs."""
     net = make_net(shared, None, additive=additive)
     a, n, (h1, h2) = 3, 4, (7, 5)
     own_in = OWN + (a if shared else 0)
-    scorer = 1 + sum(additive) if additive else 6
+    width = 1 + sum(additive) if additive else 6
+    assert 1 < width < networks.NARROW_PRODUCT_WIDTH
+    scorer = networks.NARROW_PRODUCT_WIDTH  # the width its products are formed at
     x = inputs(6, n=n)
     first = 2 * a * n * ((own_in + J * PER) * h1 + h1 * h2)  # with the context product
     hidden = first + 2 * a * n * J * h1 * h2
