@@ -2,8 +2,10 @@
 and 11), in one run on this machine:
 
 - the matrix-product FLOPs the budget takes, counted by torch's FlopCounterMode on the
-  preset's networks at the scenario's sizes (elementwise work and the optimiser step are not
-  counted, so it is a lower bound). A DQN algorithm: one gradient step (DqnLearner.update:
+  preset's networks at the scenario's sizes as this implementation forms them (the first
+  layer's product formed again in the loss's backward pass, scorers padded to 16 outputs:
+  networks.MEAN_CHUNK_BYTES, NARROW_PRODUCT_WIDTH); elementwise work and the optimiser step
+  are not counted. A DQN algorithm: one gradient step (DqnLearner.update:
   the forward passes of the taken action, of the greedy next action and of the target, and
   the backward pass) and one acting step (the greedy values of num_envs worlds), times the
   updates and acting steps of the thesis' episodes under the preset's schedule (num_envs,
@@ -12,8 +14,8 @@ and 11), in one run on this machine:
 - gemm_gflop_s: the best float32 rate of this CPU, the median of --repeats square products
   of --gemm-size (torch's threads as set), and training_gflop_s, the rate one update (DQN) or
   one round (MF-HPPO) reaches;
-- floor_min: the budget's FLOPs at the GEMM rate, the wall time that no implementation of
-  these networks and this schedule beats here; required_gflop_s_for_target: the rate that
+- floor_min: the budget's FLOPs at the GEMM rate, the wall time that this implementation of
+  these networks and this schedule cannot beat here; required_gflop_s_for_target: the rate that
   the 30-minute target needs.
 
     python benchmarks/compute_floor.py [--scenario madrl_sa_paper] [--algo madrl_sa]

@@ -218,7 +218,7 @@ def _chunked_mean(x: torch.Tensor, w: torch.Tensor, add: torch.Tensor, step: int
         _chunk_layer(x, w, add, s, step)[0].relu_().sum(dim=2) * (1.0 / x.shape[2])
         for s in range(0, x.shape[1], step)
     ]
-    return torch.cat(means, dim=1)
+    return torch.cat(means, dim=1) if means else add.new_zeros(add.shape[:2] + w.shape[-1:])
 
 
 class _SensorMean(torch.autograd.Function):
@@ -235,23 +235,27 @@ class _SensorMean(torch.autograd.Function):
         return _chunked_mean(x, w, add, step)
 
     @staticmethod
+    @torch.autograd.function.once_differentiable
     def backward(ctx: Any, g_m: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         x, w, add = ctx.saved_tensors
+        x_grad, w_grad, add_grad = ctx.needs_input_grad[:3]
         g_m = g_m * (1.0 / x.shape[2])
-        g_w = torch.zeros_like(w)
-        g_add = torch.empty_like(add)
-        g_x = torch.empty_like(x) if ctx.needs_input_grad[0] else None
+        g_w = torch.zeros_like(w) if w_grad else None
+        g_add = torch.empty_like(add) if add_grad else None
+        g_x = torch.empty_like(x) if x_grad else None
         for s in range(0, x.shape[1], ctx.step):
             pre, rows = _chunk_layer(x, w, add, s, ctx.step)
             g = torch.ops.aten.threshold_backward(
                 g_m[:, s : s + ctx.step, None].expand_as(pre), pre, 0.0
             )
-            g_add[:, s : s + ctx.step] = g.sum(dim=2)
             g_rows = g.reshape(*rows.shape[:-1], g.shape[-1])
-            if w.shape[0] == 1:
-                g_w[0].addmm_(rows.t(), g_rows)
-            else:
-                g_w.baddbmm_(rows.transpose(1, 2), g_rows)
+            if g_add is not None:
+                g_add[:, s : s + ctx.step] = g.sum(dim=2)
+            # out of place, so that torch's FlopCounterMode (compute_floor.py) sees the product
+            if g_w is not None and w.shape[0] == 1:
+                g_w[0] += rows.t() @ g_rows
+            elif g_w is not None:
+                g_w += rows.transpose(1, 2) @ g_rows
             if g_x is not None:
                 chunk = g_x[:, s : s + ctx.step]
                 chunk.copy_((g_rows @ w.transpose(1, 2)).reshape(chunk.shape))
@@ -261,8 +265,8 @@ class _SensorMean(torch.autograd.Function):
 def sensor_mean(x: torch.Tensor, w: torch.Tensor, add: torch.Tensor, step: int) -> torch.Tensor:
     """sensor_layer's mean over the sensors (A, N, h) alone, formed over chunks of `step`
     inputs and never keeping the whole layer; with a gradient to form, its backward pass
-    forms each chunk's layer again. The same values as sensor_layer's mean; the gradient of
-    w is summed chunk by chunk, so it differs from sensor_layer's by rounding."""
+    forms each chunk's layer again. sensor_layer's mean to rounding (the products are formed
+    chunk by chunk, and the gradient of w is summed over the chunks)."""
     if torch.is_grad_enabled() and (w.requires_grad or add.requires_grad or x.requires_grad):
         mean: torch.Tensor = _SensorMean.apply(x, w, add, step)
         return mean

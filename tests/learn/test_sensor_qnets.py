@@ -241,9 +241,10 @@ def test_the_first_layers_mean_over_chunks_of_inputs_is_the_whole_layers(
     shared: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The first layer's mean is formed over chunks of the inputs: the one-row values and the
-    scored rows are the same (float64) with chunks of one, two or three inputs as with the
-    whole layer at once, and so are the loss gradients of every weight through forward_at
-    (the backward pass forms each chunk's layer again); the chunking is in use at a
+    scored rows are the same (float64) with chunks of one, two or three inputs as with one
+    chunk of all seven, and so are the loss gradients of every weight through forward_at
+    (the backward pass forms each chunk's layer again; the next test holds the chunked
+    gradients to autograd's through the whole layer); the chunking is in use at a
     paper-scale DQN update's sizes."""
     net = make_net(shared, None, additive=(3, 2))
     x = inputs(4, n=7)
@@ -300,9 +301,13 @@ def test_the_chunked_mean_is_the_layers_mean_and_its_gradients(
     grads = []
     for mean in (lambda *t: sensor_mean(*t, step), lambda *t: autograd_sensor_layer(*t)[1]):
         x, w, add = (t.clone().requires_grad_(t is not x0 or x_grad) for t in (x0, w0, add0))
-        out = mean(x, w, add)
-        (out * weight).sum().backward()
+        with FlopCounterMode(display=False) as counter:
+            out = mean(x, w, add)
+            (out * weight).sum().backward()
         grads.append([out.detach(), w.grad, add.grad, x.grad])
+        if len(grads) == 1:  # the product forward, again in the backward pass, w's gradient's
+            products = (3 + x_grad) * 2 * a * n * j * d * h  # and x's
+            assert counter.get_total_flops() == products
     for name, got, want in zip(("mean", "w", "add", "x"), *grads, strict=True):
         if want is None:
             assert got is None, name
@@ -311,6 +316,10 @@ def test_the_chunked_mean_is_the_layers_mean_and_its_gradients(
     with torch.no_grad():
         plain = sensor_layer(x0, w0, add0)[1]
         torch.testing.assert_close(sensor_mean(x0, w0, add0, step), plain, rtol=0, atol=1e-12)
+        assert sensor_mean(x0[:, :0], w0, add0[:, :0], step).shape == (a, 0, h)
+    w = w0.clone().requires_grad_()  # a gradient for w alone
+    (sensor_mean(x0, w, add0, step) * weight).sum().backward()
+    torch.testing.assert_close(w.grad, grads[1][1], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("width", [1, 2, 11, 16, 20])
