@@ -1,7 +1,8 @@
 """The greedy policy of each checkpoint of a training run, on the evaluation episodes:
 
     python experiments/checkpoint_curve.py RUN_DIR --out FILE.json [--png FILE.png] \\
-        [--scenario S]... [--baseline NAME]... [--every N] [--episodes 16] [--seed 1000]
+        [--scenario S]... [--baseline NAME]... [--every N] [--episodes 16] [--seed 1000] \\
+        [--export-best FILE.onnx]
 
 A run's training curve (metrics.csv) is the sampled play of its training episodes, each
 on its own seed; what a deployed policy does is the greedy play `uasnet eval` flies. This
@@ -18,6 +19,12 @@ resumes and a run that has trained further is brought up to date. The PNG: the m
 (mean, and a band of +-1 sd over the episodes) against training episode, one line per
 scenario; the run's training curve (trailing 40-episode mean) in grey; each baseline a
 dashed line.
+
+`--export-best FILE.onnx` also exports the checkpoint whose greedy play has the lowest
+metric (the earliest of equals) on the one scenario played, and records it in the JSON as
+`best`. The choice is made on the episodes of --seed, so a figure to report for the chosen
+file comes from other episodes: choose on validation episodes (say --seed 2000), then play
+the file with `uasnet eval --seed 1000` as every other policy is.
 """
 
 from __future__ import annotations
@@ -157,6 +164,23 @@ def curve(
     return report
 
 
+def best_checkpoint(report: dict[str, Any]) -> tuple[int, float]:
+    """The checkpoint (training episode) with the lowest mean on the report's one scenario,
+    the earliest of equals, and that mean."""
+    (entry,) = report["scenarios"].values()
+    points = sorted((int(k), f["mean"]) for k, f in entry["checkpoints"].items())
+    return min(points, key=lambda point: (point[1], point[0]))
+
+
+def export_best(run_dir: Path, report: dict[str, Any], policy: Path, out: Path) -> int:
+    """Export the best checkpoint to `policy` and record it in the report at `out`."""
+    episode, mean = best_checkpoint(report)
+    runs.export(run_dir, policy, episode)
+    report["best"] = {"checkpoint": episode, "mean": mean, "policy": str(policy)}
+    write_json(out, report)
+    return episode
+
+
 def draw(report: dict[str, Any], out: Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 4.8))
     costs = report["training_cost_per_episode"]
@@ -201,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--every", type=int, default=1, help="only checkpoints at multiples of N")
     ap.add_argument("--episodes", type=int, default=16, help="evaluation episodes")
     ap.add_argument("--seed", type=int, default=1000, help="evaluation seed (uasnet eval's)")
+    ap.add_argument("--export-best", metavar="FILE.onnx",
+                    help="export the checkpoint with the best metric (one scenario)")  # fmt: skip
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     try:
@@ -211,8 +237,17 @@ def main(argv: list[str] | None = None) -> int:
         run_dir = Path(args.run_dir)
         spec = runs.read_run(run_dir)
         scenarios = [load_scenario(s) for s in args.scenario] or [spec.scenario]
+        if args.export_best and len(scenarios) > 1:
+            raise UserError(
+                f"--export-best: chooses on one scenario, got {len(scenarios)} (--scenario)"
+            )
+        if args.export_best and Path(args.export_best).is_dir():
+            raise UserError(f"--export-best {args.export_best}: is a folder; give a file path")
         report = curve(run_dir, scenarios, args.baseline, args.every, args.episodes,
                        args.seed, Path(args.out), not args.quiet)  # fmt: skip
+        best = None
+        if args.export_best:
+            best = export_best(run_dir, report, Path(args.export_best), Path(args.out))
     except UserError as exc:
         print(f"checkpoint_curve: {exc}", file=sys.stderr)
         return 2
@@ -220,6 +255,8 @@ def main(argv: list[str] | None = None) -> int:
         draw(report, Path(args.png))
     points = sum(len(e["checkpoints"]) for e in report["scenarios"].values())
     print(f"{points} checkpoint evaluations in {args.out}")
+    if best is not None:
+        print(f"best: checkpoint {best} ({report['best']['mean']:.4g}) -> {args.export_best}")
     return 0
 
 

@@ -78,6 +78,36 @@ def test_a_rerun_plays_only_what_is_missing_and_other_settings_start_afresh(
     assert sorted(points, key=int) == ["2", "4"] and points["4"]["mean"] != 99.0
 
 
+def test_export_best_writes_the_checkpoint_with_the_lowest_metric(
+    tmp_path: Path, hppo_run: tuple[Path, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    scen, run = hppo_run
+    out, best = tmp_path / "curve.json", tmp_path / "best.onnx"
+    main = runpy.run_path(str(SCRIPT))["main"]
+    args = [str(run), "--out", str(out), "--episodes", "2", "--seed", "7", "--quiet"]
+    assert main([*args, "--export-best", str(best)]) == 0
+    report = json.loads(out.read_text())
+    points = {int(k): f["mean"] for k, f in report["scenarios"]["aoi_short"]["checkpoints"].items()}
+    assert sorted(points) == [2, 4] and points[2] != points[4]
+    chosen = min(points, key=lambda k: points[k])
+    assert report["best"] == {"checkpoint": chosen, "mean": points[chosen], "policy": str(best)}
+    assert f"best: checkpoint {chosen} " in capsys.readouterr().out
+    assert eval_mean(scen, str(best), 2, 7, "aoi") == points[chosen]
+    # the other checkpoint wins once its figure is the lower (a kept entry edited by hand)
+    other = 4 if chosen == 2 else 2
+    report["scenarios"]["aoi_short"]["checkpoints"][str(other)]["mean"] = -1.0
+    out.write_text(json.dumps(report))
+    assert main([*args, "--export-best", str(best)]) == 0
+    assert json.loads(out.read_text())["best"]["checkpoint"] == other
+    assert eval_mean(scen, str(best), 2, 7, "aoi") != points[chosen]
+    # equal figures: the earliest
+    report["scenarios"]["aoi_short"]["checkpoints"]["2"]["mean"] = -2.0
+    report["scenarios"]["aoi_short"]["checkpoints"]["4"]["mean"] = -2.0
+    out.write_text(json.dumps(report))
+    assert main([*args, "--export-best", str(best)]) == 0
+    assert json.loads(out.read_text())["best"]["checkpoint"] == 2
+
+
 def test_a_packet_loss_run_is_measured_in_packets(tmp_path: Path) -> None:
     scen = demo_copy(tmp_path, 10)
     run = tmp_path / "dqn"
@@ -95,7 +125,7 @@ def test_a_packet_loss_run_is_measured_in_packets(tmp_path: Path) -> None:
 def test_bad_input_is_one_clear_error(
     tmp_path: Path, hppo_run: tuple[Path, Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
-    _, run = hppo_run
+    scen, run = hppo_run
     out = str(tmp_path / "curve.json")
     main = runpy.run_path(str(SCRIPT))["main"]
     assert main([str(run), "--out", out, "--episodes", "0"]) == 2
@@ -112,6 +142,11 @@ def test_bad_input_is_one_clear_error(
     Path(out).write_text("[1, 2]")  # JSON, but not a report: replaced, not a traceback
     assert main([str(run), "--out", out, "--episodes", "2", "--every", "4", "--quiet"]) == 0
     assert list(json.loads(Path(out).read_text())["scenarios"]["aoi_short"]["checkpoints"]) == ["4"]
+    assert main([str(run), "--out", out, "--export-best", str(tmp_path), "--quiet"]) == 2
+    assert "is a folder; give a file path" in capsys.readouterr().err
+    args = [str(run), "--out", out, "--scenario", str(scen), "--scenario", str(scen)]
+    assert main([*args, "--export-best", str(tmp_path / "b.onnx"), "--quiet"]) == 2
+    assert "--export-best: chooses on one scenario, got 2" in capsys.readouterr().err
     shutil.rmtree(run / "checkpoints")
     assert main([str(run), "--out", out]) == 2
     assert "no checkpoints yet" in capsys.readouterr().err
