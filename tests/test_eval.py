@@ -138,8 +138,21 @@ def test_the_paper_learning_curves_draw_every_run_the_raw_figures_hold(
     assert figure["main"](["--figures", str(tmp_path), "--out", str(out)]) == 0
     assert "3 runs drawn" in capsys.readouterr().out
     assert out.read_bytes()[:8] == PNG_MAGIC
-    mean = figure["moving_average"]([float(k) for k in range(30)], figure["WINDOW"])
+    mean = figure["moving_average"]([float(k) for k in range(30)], figure["WINDOW"]["reduced"])
     assert mean[0] == 0 and mean[4] == 2 and mean[29] == sum(range(10, 30)) / 20
+    wc |= {
+        "thesis_budget_seed_0": {"training_cost_per_episode": [9.0] * 50},
+        "thesis_budget_seed_2": {"training_cost_per_episode": [8.0] * 50},
+        "drl_sa_thesis_budget_seed_0": {"training_cost_per_episode": [7.0] * 50},
+    }
+    (tmp_path / "madrl_sa_work_conserving.json").write_text(json.dumps({"madrl_sa_paper": wc}))
+    thesis = tmp_path / "thesis.png"
+    args = ["--figures", str(tmp_path), "--budget", "thesis", "--out", str(thesis)]
+    assert figure["main"](args) == 0
+    assert "3 runs drawn" in capsys.readouterr().out
+    assert thesis.read_bytes()[:8] == PNG_MAGIC
+    assert figure["main"](["--figures", str(tmp_path), "--out", str(out)]) == 0
+    assert "3 runs drawn" in capsys.readouterr().out  # the reduced budget's runs alone
     (tmp_path / "madrl_sa_paper_results.json").unlink()
     assert figure["main"](["--figures", str(tmp_path), "--out", str(tmp_path / "x.png")]) == 2
     assert "cannot read the raw figures" in capsys.readouterr().err
