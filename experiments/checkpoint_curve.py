@@ -168,7 +168,7 @@ def best_checkpoint(report: dict[str, Any]) -> tuple[int, float]:
     """The checkpoint (training episode) with the lowest mean on the report's one scenario,
     the earliest of equals, and that mean."""
     (entry,) = report["scenarios"].values()
-    points = sorted((int(k), f["mean"]) for k, f in entry["checkpoints"].items())
+    points = ((int(k), f["mean"]) for k, f in entry["checkpoints"].items())
     return min(points, key=lambda point: (point[1], point[0]))
 
 
