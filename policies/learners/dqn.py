@@ -59,8 +59,18 @@ MASKED = 1e9
 """Cost added to an unreachable sensor's Q (finite, so exported logits stay finite)."""
 
 
-def doc(text: str, **kwargs: Any) -> Any:
-    return field(metadata={"doc": text}, **kwargs)
+def doc(text: str, *, neutral: Any = None, **kwargs: Any) -> Any:
+    """A documented config field. `neutral`, for a field added after training runs were made:
+    the value at which the field reproduces the code before it. A field at its neutral value
+    is left out of the config hash, and a run folder written before the field existed reads
+    it as that value (policies.learners.runs), so those runs still resume and export."""
+    metadata = {"doc": text} if neutral is None else {"doc": text, "neutral": neutral}
+    return field(metadata=metadata, **kwargs)
+
+
+def neutral_values(config_type: type) -> dict[str, Any]:
+    """The fields of a config dataclass that declare a neutral value (`doc`), and the value."""
+    return {f.name: f.metadata["neutral"] for f in fields(config_type) if "neutral" in f.metadata}
 
 
 def config_docs(config_type: type) -> dict[str, str]:

@@ -90,6 +90,12 @@ class HppoConfig:
     hidden: int = doc("Width of the hidden layers (ReLU), thesis 256.", default=256)
     sensor_hidden: int = doc("Width of the per-sensor actor's two hidden layers.", default=64)
     lstm_size: int = doc("Width of the LSTM layer's state.", default=256)
+    lstm_skip: bool = doc(
+        "Feed the heads the hidden layer's output beside the LSTM's, a skip connection around "
+        "the LSTM (off: the LSTM's output alone, thesis). Without the LSTM it does nothing.",
+        default=False,
+        neutral=False,
+    )
     learning_rate: float = doc("Adam step size (actors and critic), thesis 3e-4.", default=3e-4)
     gamma: float = doc("Discount factor.", default=0.99)
     gae_lambda: float = doc("GAE lambda.", default=0.95)
@@ -242,6 +248,7 @@ class HppoLearner:
             config.batching,
             generator,
             config.sensor_hidden if config.per_sensor_actor else 0,
+            config.lstm_skip,
         ).to(self.device)
         copies = 1 if config.share_parameters else self.n_agents
         self.log_std = torch.nn.Parameter(

@@ -4,10 +4,12 @@ as policies.learners.networks does for the Q networks.
 
 Per agent: features -> Linear(hidden) ReLU -> [LSTM(lstm_size)] -> three heads, each
 Linear(hidden) ReLU -> out: the sensor logits (J + 1, "nobody" last), the mean of the
-velocity (2, tanh) and the value (1). With a `sensor_hidden` width the sensor logits come
-instead from one scorer shared by all sensors (policies.learners.networks.SensorQNets, a
-DeepSets layer over the sensors' uasnet-obs/1 blocks) fed with the body's output and the
-UAV's own features, as MADRL-SA's Q networks are built. The LSTM is written out with
+velocity (2, tanh) and the value (1). With `lstm_skip` the heads take the hidden layer's
+output beside the LSTM's (a skip connection around the LSTM). With a `sensor_hidden` width
+the sensor logits come instead from one scorer shared by all sensors
+(policies.learners.networks.SensorQNets, a DeepSets layer over the sensors' uasnet-obs/1
+blocks) fed with the body's output and the UAV's own features, as MADRL-SA's Q networks are
+built. The LSTM is written out with
 matmuls (gates i, f, g, o as torch.nn.LSTM orders them), so the same graph runs stacked
 over agents and exports to ONNX as plain operators.
 """
@@ -71,13 +73,15 @@ class HybridActorCritic(nn.Module):
         batching: str,
         generator: torch.Generator | None = None,
         sensor_hidden: int = 0,
+        lstm_skip: bool = False,
     ) -> None:
         super().__init__()
         self.n_agents = n_agents
         self.lstm_size = lstm_size
         self.encoder = AgentMLPs(n_agents, in_features, (), hidden, shared, batching, generator)
         self.lstm = AgentLSTM(n_agents, hidden, lstm_size, shared, generator) if lstm_size else None
-        body = lstm_size or hidden
+        self.lstm_skip = bool(lstm_size and lstm_skip)
+        body = lstm_size + hidden if self.lstm_skip else lstm_size or hidden
 
         def head(out: int) -> AgentMLPs:
             return AgentMLPs(n_agents, body, (hidden,), out, shared, batching, generator)
@@ -106,7 +110,7 @@ class HybridActorCritic(nn.Module):
         if self.lstm is None or state is None:
             return z, None
         h, c = self.lstm(z, *state)
-        return h, (h, c)
+        return (torch.cat([h, z], dim=-1) if self.lstm_skip else h), (h, c)
 
     def heads(
         self, z: torch.Tensor, x: torch.Tensor
@@ -129,7 +133,8 @@ class HybridActorCritic(nn.Module):
         rows = x.reshape(a, length * k, f)
         z = torch.relu(self.encoder(rows))
         if self.lstm is not None and state is not None:
-            z = self.lstm.unroll(z.reshape(a, length, k, -1), *state).reshape(a, length * k, -1)
+            h = self.lstm.unroll(z.reshape(a, length, k, -1), *state).reshape(a, length * k, -1)
+            z = torch.cat([h, z], dim=-1) if self.lstm_skip else h
         logits, mean, value = self.heads(z, rows)
         return (
             logits.reshape(a, length, k, -1),

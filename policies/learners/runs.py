@@ -240,7 +240,14 @@ class RunSpec:
 
     @property
     def config_hash(self) -> str:
-        return _hash(self.settings())
+        """The hash of settings(), without the config fields at their neutral value (fields
+        added after runs were made: a run from before them keeps its hash)."""
+        settings = self.settings()
+        neutral = dqn.neutral_values(type(self.config))
+        settings["config"] = {
+            k: v for k, v in settings["config"].items() if k not in neutral or v != neutral[k]
+        }
+        return _hash(settings)
 
 
 def _checkpoints(run_dir: Path) -> dict[int, Path]:
@@ -366,7 +373,9 @@ def read_run(run_dir: str | Path) -> RunSpec:
         data = json.loads(path.read_text(encoding="utf-8"))
         algo = algorithm(data["algo"])
         scenario = scenario_from_dict(data["scenario"], source=str(path))
-        cfg = make_config(algo, data["config"], f"{path} config")
+        # fields added since the run was written: the value that reproduces the code before
+        recorded = {**dqn.neutral_values(algo.config_type), **data["config"]}
+        cfg = make_config(algo, recorded, f"{path} config")
         return RunSpec(
             algo.name, cfg, int(data["seed"]), int(data["episodes"]), data["device"], scenario
         )

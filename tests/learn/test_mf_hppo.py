@@ -60,13 +60,15 @@ def test_hybrid_log_prob_and_entropy_are_the_sums_of_their_parts() -> None:
     torch.testing.assert_close(ent_c, normal.entropy().sum(-1))
 
 
-@pytest.mark.parametrize("shared", [False, True])
+@pytest.mark.parametrize(
+    "changes", [{}, {"share_parameters": True}, {"lstm_skip": True}], ids=["", "shared", "skip"]
+)
 def test_the_recurrent_minibatch_reproduces_the_rollouts_log_probs(
-    tmp_path: Path, shared: bool
+    tmp_path: Path, changes: dict
 ) -> None:
     sc = load_scenario(aoi_copy(tmp_path, 20))
     algo = runs.algorithm("mf_hppo", sc)
-    cfg = runs.make_config(algo, {**TINY_HPPO, "num_envs": 3, "share_parameters": shared}, "t")
+    cfg = runs.make_config(algo, {**TINY_HPPO, "num_envs": 3, **changes}, "t")
     learner = HppoLearner(sc, cfg, seed=0, device="cpu")
     roll, _, _ = learner.collect(UasnetVectorEnv(sc, num_envs=3, seed=0))
     world = torch.arange(3).repeat_interleave(4)
@@ -125,14 +127,20 @@ def test_a_resumed_run_ends_with_the_uninterrupted_runs_weights(tmp_path: Path) 
     assert rows(whole) == rows(cut) and len(rows(cut)) == 6
 
 
-@pytest.mark.parametrize("algo", ["mf_hppo", "mf_hppo_no_lstm"])
-def test_the_exported_file_flies_an_episode_as_torch_does(tmp_path: Path, algo: str) -> None:
+@pytest.mark.parametrize(
+    ("algo", "changes"),
+    [("mf_hppo", {}), ("mf_hppo_no_lstm", {}), ("mf_hppo", {"lstm_skip": True})],
+    ids=["mf_hppo", "mf_hppo_no_lstm", "mf_hppo_skip"],
+)
+def test_the_exported_file_flies_an_episode_as_torch_does(
+    tmp_path: Path, algo: str, changes: dict
+) -> None:
     """40 frames of 4 worlds: OnnxPolicy (state carried by the runtime) and the torch graph
     (state carried in-process) choose the same sensors and velocities every frame."""
     scen = aoi_copy(tmp_path, 40)
     out = tmp_path / "run"
-    path = runs.train(str(scen), algo, out, str(write_hppo_config(tmp_path)), episodes=2,
-                      seed=2, device="cpu", progress=False)  # fmt: skip
+    path = runs.train(str(scen), algo, out, str(write_hppo_config(tmp_path, **changes)),
+                      episodes=2, seed=2, device="cpu", progress=False)  # fmt: skip
     spec = runs.read_run(out)
     spec.device = "cpu"
     learner = runs.make_learner(spec)
@@ -175,7 +183,7 @@ def test_a_sequence_length_that_does_not_divide_the_episode_is_one_clear_error(
     [{"joint_ratio": False}, {"share_parameters": True}, {"batching": "loop"},
      {"value_norm": False}, {"per_sensor_actor": False}, {"lstm": False},
      {"mean_field": False}, {"sequence_length": 2, "minibatches": 3},
-     {"reward_signal": "own"}],
+     {"reward_signal": "own"}, {"lstm_skip": True}],
 )  # fmt: skip
 def test_every_switch_trains(tmp_path: Path, changes: dict) -> None:
     """One round under each switch: finite losses, and every parameter group moves."""
@@ -231,3 +239,26 @@ def test_a_short_mf_hppo_run_on_the_aoi_demo_beats_rstd(tmp_path: Path) -> None:
     learned = summarise(run_episodes(sc, str(policy), 16, 77, progress=False))["aoi"]
     rstd = summarise(run_episodes(sc, "rstd", 16, 77, progress=False))["aoi"]
     assert learned["mean_s"] < 0.9 * rstd["mean_s"], (learned, rstd)
+
+
+@pytest.mark.parametrize("skip", [False, True])
+def test_the_skip_connection_feeds_the_heads_the_hidden_layer_beside_the_lstm(
+    tmp_path: Path, skip: bool
+) -> None:
+    """With the LSTM's weights at zero its output is the same for every input: the velocity
+    and the value then depend on the observation only through the skip connection."""
+    sc = load_scenario(aoi_copy(tmp_path, 10))
+    cfg = runs.make_config(runs.algorithm("mf_hppo"), {**TINY_HPPO, "lstm_skip": skip}, "t")
+    net = HppoLearner(sc, cfg, seed=0, device="cpu").net
+    assert net.lstm is not None
+    with torch.no_grad():
+        net.lstm.w.zero_()
+    obs, _ = UasnetVectorEnv(sc, num_envs=2, seed=0).reset()
+    x = torch.as_tensor(np.ascontiguousarray(np.swapaxes(obs, 0, 1)))  # (A, 2 worlds, F)
+    state = net.zero_state(2, torch.device("cpu"))
+    with torch.no_grad():
+        z, _ = net.body(x, state)
+        _, mean, value = net.heads(z, x)
+    assert z.shape[-1] == TINY_HPPO["lstm_size"] + (TINY_HPPO["hidden"] if skip else 0)
+    differs = not torch.equal(mean[:, 0], mean[:, 1]) and not torch.equal(value[:, 0], value[:, 1])
+    assert differs is skip

@@ -183,3 +183,36 @@ def test_export_of_a_folder_that_is_no_run_is_refused(
     )
     out = tmp_path / "r"
     assert main(["export", str(out), "--checkpoint", "5", "--out", "x.onnx"]) == 2
+
+
+def test_a_run_from_before_a_neutral_field_still_resumes_with_its_hash(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A field added after runs were made (`lstm_skip`, neutral False): a run folder written
+    before it, whose config.json lacks it, reads it as the neutral value, keeps its hash and
+    resumes; the field at another value is another configuration."""
+    from tests.learn.conftest import aoi_copy, write_hppo_config
+
+    scen = aoi_copy(tmp_path, 10)
+    out = tmp_path / "run"
+    cfg = write_hppo_config(tmp_path)
+    runs.train(str(scen), "mf_hppo", out, str(cfg), episodes=4, seed=1, device="cpu",
+               progress=False)  # fmt: skip
+    last = out / "checkpoints" / "episode_000004.pt"
+    last.unlink()  # as if killed after its first checkpoint
+    written = json.loads((out / "config.json").read_text())
+    assert written["config"]["lstm_skip"] is False  # every field is written
+    del written["config"]["lstm_skip"]
+    (out / "config.json").write_text(json.dumps(written))
+    spec = runs.read_run(out)
+    assert spec.config.lstm_skip is False and spec.config_hash == written["config_hash"]
+    assert train_cli(str(scen), "--algo", "mf_hppo", "--out", str(out), "--resume") == 0
+    assert last.is_file()
+    # a preset that turned the field on would not change what the old folder reads as
+    algo = runs.algorithm("mf_hppo")
+    on = runs.make_config(algo, {**written["config"], "lstm_skip": True}, "t")
+    assert runs.RunSpec("mf_hppo", on, 1, 4, "cpu", spec.scenario).config_hash != (spec.config_hash)
+    skip_cfg = write_hppo_config(tmp_path, lstm_skip=True)
+    assert train_cli(str(scen), "--algo", "mf_hppo", "--config", str(skip_cfg), "--out", str(out),
+                     "--resume") == 2  # fmt: skip
+    assert "differs from the run's" in capsys.readouterr().err
