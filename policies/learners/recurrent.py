@@ -9,9 +9,8 @@ output beside the LSTM's (a skip connection around the LSTM). With a `sensor_hid
 the sensor logits come instead from one scorer shared by all sensors
 (policies.learners.networks.SensorQNets, a DeepSets layer over the sensors' uasnet-obs/1
 blocks) fed with the body's output and the UAV's own features, as MADRL-SA's Q networks are
-built. The LSTM is written out with
-matmuls (gates i, f, g, o as torch.nn.LSTM orders them), so the same graph runs stacked
-over agents and exports to ONNX as plain operators.
+built. The LSTM is written out with matmuls (gates i, f, g, o as torch.nn.LSTM orders them),
+so the same graph runs stacked over agents and exports to ONNX as plain operators.
 """
 
 from __future__ import annotations
