@@ -4,12 +4,15 @@
         [--episodes 16] [--seed 1000] [--out FILE.json]
 
 `uasnet eval` flies a learner's greedy policy: the most likely sensor and the Gaussian's
-mean velocity. Training samples both. This plays the checkpoint's policy four ways on the
-episodes that `uasnet eval --seed` draws:
+mean velocity. Training samples both. This plays the checkpoint's policy four ways (five
+for a recurrent one) on the episodes that `uasnet eval --seed` draws:
 - greedy: what `uasnet eval` measures, to the same figures;
 - sampled: the sensor by Gumbel-max over the masked logits, the velocity fraction drawn
   from the Gaussian, as in training;
-- sensor_sampled and velocity_sampled: one part sampled, the other greedy.
+- sensor_sampled and velocity_sampled: one part sampled, the other greedy;
+- greedy_state_zeroed (recurrent policies only): greedy with the LSTM state zeroed before
+  every frame instead of carried, the network read as a memoryless policy: a diagnostic of
+  what the carried state does to greedy play, not a policy any run exports.
 The Gaussian is centred on the exported mean (its norm capped at v_max, as the env caps
 it); every way draws the same noise, so the mixed ways share the sampled way's draws.
 Besides the mean AoI, per way: deliveries and collisions per episode, the share of
@@ -57,10 +60,11 @@ NOISE_SEED = 0x5A3D
 
 def play(
     learner: Any, scenario: Scenario, episodes: int, seed: int, sample_sensor: bool,
-    sample_velocity: bool,
+    sample_velocity: bool, zero_state: bool = False,
 ) -> dict[str, float]:  # fmt: skip
     """`episodes` evaluation episodes (`uasnet eval`'s seeds) of the learner's policy with
-    the chosen parts sampled; the way's figures."""
+    the chosen parts sampled (and, with `zero_state`, its recurrent state zeroed before every
+    frame); the way's figures."""
     module = runs.greedy_module(learner)
     policy = TorchGreedyPolicy(module, scenario, "sampled_play", getattr(learner, "state_width", 0))
     std = learner.log_std.detach().exp().cpu().numpy().astype(np.float64)
@@ -79,6 +83,8 @@ def play(
         policy.reset(chunk)
         previous: np.ndarray | None = None
         for k in range(world.frames):
+            if zero_state:
+                policy.reset(chunk)
             obs = world.observe()
             uav = np.asarray(obs.uav_index, dtype=np.int64).reshape(-1)
             out = policy.raw_outputs(obs)
@@ -159,6 +165,10 @@ def main(argv: list[str] | None = None) -> int:
     for way, (sample_sensor, sample_velocity) in WAYS.items():
         report[way] = play(
             learner, scenario, args.episodes, args.seed, sample_sensor, sample_velocity
+        )
+    if getattr(learner, "state_width", 0):
+        report["greedy_state_zeroed"] = play(
+            learner, scenario, args.episodes, args.seed, False, False, zero_state=True
         )
     text = json.dumps(report, indent=2)
     if args.out:

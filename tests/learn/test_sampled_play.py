@@ -39,7 +39,10 @@ def test_the_greedy_way_is_what_uasnet_eval_measures_and_sampling_changes_the_pl
     )
     sampled = {w: report[w]["mean_aoi_s"] for w in ("sampled", "sensor_sampled")}
     assert all(v != report["greedy"]["mean_aoi_s"] for v in sampled.values())
-    for way in ("greedy", "sampled", "sensor_sampled", "velocity_sampled"):
+    # the LSTM state zeroed before every frame plays another policy than the state carried
+    assert report["greedy_state_zeroed"]["mean_aoi_s"] != report["greedy"]["mean_aoi_s"]
+    ways = ("greedy", "sampled", "sensor_sampled", "velocity_sampled", "greedy_state_zeroed")
+    for way in ways:
         figures = report[way]
         for share in (
             "nobody_share",
