@@ -186,7 +186,7 @@ def test_export_of_a_folder_that_is_no_run_is_refused(
 
 
 def test_a_run_from_before_a_neutral_field_still_resumes_with_its_hash(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A field added after runs were made (`lstm_skip`, neutral False): a run folder written
     before it, whose config.json lacks it, reads it as the neutral value, keeps its hash and
@@ -210,8 +210,12 @@ def test_a_run_from_before_a_neutral_field_still_resumes_with_its_hash(
     assert last.is_file()
     # a preset that turned the field on would not change what the old folder reads as
     algo = runs.algorithm("mf_hppo")
+    monkeypatch.setitem(algo.preset, "lstm_skip", True)
+    assert runs.read_run(out).config.lstm_skip is False
+    assert runs.make_config(algo, {}, "t").lstm_skip is True
     on = runs.make_config(algo, {**written["config"], "lstm_skip": True}, "t")
     assert runs.RunSpec("mf_hppo", on, 1, 4, "cpu", spec.scenario).config_hash != (spec.config_hash)
+    monkeypatch.undo()
     skip_cfg = write_hppo_config(tmp_path, lstm_skip=True)
     assert train_cli(str(scen), "--algo", "mf_hppo", "--config", str(skip_cfg), "--out", str(out),
                      "--resume") == 2  # fmt: skip
