@@ -111,6 +111,18 @@ class HppoConfig:
     value_coef: float = doc("K1, the weight of the critic loss in L^total.", default=0.5)
     entropy_coef: float = doc("K2, the weight of the entropy bonus in L^total.", default=0.01)
     log_std_init: float = doc("Initial log std of the velocity Gaussian.", default=-0.5)
+    log_std_anneal_episodes: int = doc(
+        "0: the velocity Gaussian's log std is learned (thesis). N > 0: it is not learned but "
+        "set before each round, linear in the episodes played from log_std_init to "
+        "log_std_final over the first N episodes and held at log_std_final after them.",
+        default=0,
+        neutral=0,
+    )
+    log_std_final: float = doc(
+        "The log std the schedule of log_std_anneal_episodes ends at (unused when it is 0).",
+        default=-2.0,
+        neutral=-2.0,
+    )
     max_grad_norm: float = doc("Gradient norm clip (0: none).", default=0.5)
     normalize_advantages: bool = doc(
         "Scale advantages to mean 0, sd 1 per minibatch.", default=True
@@ -137,6 +149,8 @@ class HppoConfig:
             (0 <= self.value_coef <= 100, "value_coef must be in [0, 100]"),
             (0 <= self.entropy_coef <= 100, "entropy_coef must be in [0, 100]"),
             (-10 <= self.log_std_init <= 2, "log_std_init must be in [-10, 2]"),
+            (0 <= self.log_std_anneal_episodes, "log_std_anneal_episodes must be >= 0"),
+            (-10 <= self.log_std_final <= 2, "log_std_final must be in [-10, 2]"),
             (0 <= self.max_grad_norm, "max_grad_norm must be >= 0"),
             (1 <= self.num_envs <= 1024, "num_envs must be in 1..1024"),
             (1 <= self.checkpoint_every, "checkpoint_every must be >= 1"),
@@ -252,7 +266,8 @@ class HppoLearner:
         ).to(self.device)
         copies = 1 if config.share_parameters else self.n_agents
         self.log_std = torch.nn.Parameter(
-            torch.full((copies, 2), config.log_std_init, device=self.device)
+            torch.full((copies, 2), config.log_std_init, device=self.device),
+            requires_grad=not config.log_std_anneal_episodes,
         )
         self.optimizer = torch.optim.Adam(  # fused: one pass over the 19M weights of mfhppo_paper
             [*self.net.parameters(), self.log_std], lr=config.learning_rate, eps=1e-5, fused=True
@@ -368,6 +383,9 @@ class HppoLearner:
 
     def play_round(self, env: UasnetVectorEnv, total_episodes: int) -> list[dict[str, float]]:
         """num_envs episodes at once, then the PPO update; one metrics row per episode."""
+        if self.config.log_std_anneal_episodes:
+            with torch.no_grad():
+                self.log_std.fill_(self.scheduled_log_std())
         roll, aoi, info = self.collect(env)
         stats = self.update(roll)
         seeds = info["episode_seed"]
@@ -385,6 +403,12 @@ class HppoLearner:
         ]
         self.episodes_done += env.num_envs
         return rows
+
+    def scheduled_log_std(self) -> float:
+        """The log std of log_std_anneal_episodes' schedule after the episodes played."""
+        cfg = self.config
+        progress = min(1.0, self.episodes_done / cfg.log_std_anneal_episodes)
+        return cfg.log_std_init + (cfg.log_std_final - cfg.log_std_init) * progress
 
     # ----------------------------------------------------------- learning
     def advantages(self, roll: Rollout) -> tuple[torch.Tensor, torch.Tensor]:

@@ -101,6 +101,22 @@ def test_an_episode_end_is_a_sequence_boundary(tmp_path: Path) -> None:
     assert first.obs.shape[0] == second.obs.shape[0] == sc.frames
 
 
+def test_an_annealed_log_std_follows_its_schedule_and_is_not_learned(tmp_path: Path) -> None:
+    sc = load_scenario(aoi_copy(tmp_path, 10))
+    algo = runs.algorithm("mf_hppo", sc)
+    annealed = {"log_std_anneal_episodes": 4, "log_std_final": -1.5}
+    learner = HppoLearner(sc, runs.make_config(algo, {**TINY_HPPO, **annealed}, "t"), 0, "cpu")
+    env = UasnetVectorEnv(sc, num_envs=2, seed=0)
+    for expected in (-0.5, -1.0, -1.5, -1.5):  # after 0, 2, 4 and 6 episodes
+        learner.play_round(env, 8)
+        assert torch.allclose(learner.log_std, torch.tensor(expected))  # the update left it
+    assert learner.updates == 4 * 2 * 2
+    # the thesis' learned log std moves with the same rounds
+    learned = HppoLearner(sc, runs.make_config(algo, TINY_HPPO, "t"), 0, "cpu")
+    learned.play_round(UasnetVectorEnv(sc, num_envs=2, seed=0), 8)
+    assert (learned.log_std - (-0.5)).abs().max() > 1e-5
+
+
 def test_a_resumed_run_ends_with_the_uninterrupted_runs_weights(tmp_path: Path) -> None:
     scen = aoi_copy(tmp_path, 10)
     cfg = write_hppo_config(tmp_path)
